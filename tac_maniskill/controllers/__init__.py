@@ -1,0 +1,58 @@
+"""Object-centric task-axes controllers (paper section IV) and their conversion to
+ManiSkill ``pd_ee_delta_pose`` actions."""
+
+from tac_maniskill.controllers.action import (
+    GRIPPER_CLOSED,
+    GRIPPER_OPEN,
+    MANISKILL_ROTATION_SIGN,
+    EEActionConfig,
+    ee_delta_to_action,
+    tcp_pose_in_base,
+)
+from tac_maniskill.controllers.math import (
+    any_perpendicular,
+    axis_angle_to_matrix,
+    axis_angle_to_quaternion,
+    curl_attractor,
+    euler_angles_to_matrix,
+    force_admittance,
+    matrix_to_axis_angle,
+    matrix_to_euler_angles,
+    matrix_to_quaternion,
+    null_space_compose,
+    null_space_projector,
+    position_attractor,
+    projection,
+    quaternion_multiply,
+    quaternion_to_axis_angle,
+    quaternion_to_matrix,
+    rotation_alignment,
+    safe_normalize,
+)
+
+__all__ = [
+    "GRIPPER_CLOSED",
+    "GRIPPER_OPEN",
+    "MANISKILL_ROTATION_SIGN",
+    "EEActionConfig",
+    "ee_delta_to_action",
+    "tcp_pose_in_base",
+    "any_perpendicular",
+    "axis_angle_to_matrix",
+    "axis_angle_to_quaternion",
+    "curl_attractor",
+    "euler_angles_to_matrix",
+    "force_admittance",
+    "matrix_to_axis_angle",
+    "matrix_to_euler_angles",
+    "matrix_to_quaternion",
+    "null_space_compose",
+    "null_space_projector",
+    "position_attractor",
+    "projection",
+    "quaternion_multiply",
+    "quaternion_to_axis_angle",
+    "quaternion_to_matrix",
+    "rotation_alignment",
+    "safe_normalize",
+]
