@@ -12,7 +12,11 @@ simulation (PushCube-v1, CPU, from the reset pose; see ``tests/test_ee_action_di
   onto the TCP orientation (``q_target = q_delta · q_tcp``): its axes are the base frame's,
   and the pivot is the TCP origin (the TCP moved < 0.3 mm while turning). Action +1 on rz
   turned the TCP by −0.039 rad about base z per step (rx: −0.040 about x, ry: −0.040 about
-  y), i.e. the rotation sign is inverted, see :data:`MANISKILL_ROTATION_SIGN`.
+  y), i.e. the rotation sign is inverted, see :data:`MANISKILL_ROTATION_SIGN`. With that
+  constant, ``ee_delta_to_action`` with ``δR = (0, 0, 0.05)`` for 10 steps turned the TCP
+  by +0.196 rad about base z (−0.196 with the sign set to +1); ``δR = 0.05·(1, −1, 1)/√3``
+  gave a base-frame rotation at cos 0.9997 to the commanded axis (a body-frame reading
+  would be at cos −1/3, as the reset TCP frame is ≈ diag(1, −1, −1) in the base frame).
 * Gripper: absolute target, −1 closed, +1 open.
 """
 

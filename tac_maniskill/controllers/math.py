@@ -211,8 +211,9 @@ def force_admittance(
     """Force controller as an admittance law for a position-controlled arm.
 
     Sign convention: ``f_c`` is the force the EE *exerts on the environment*, i.e. minus the
-    contact force the EE receives (ManiSkill's ``get_net_contact_forces`` reports the force
-    a link receives, so negate it). With the target force vector ``f_d·u``::
+    contact force the EE receives. ManiSkill's ``robot.get_net_contact_forces(links)``
+    reports the force a link receives (fingers pressed down on the table read +z), so
+    ``f_c = −get_net_contact_forces(...).sum(links)``. With the target force ``f_d·u``::
 
         e      = P(u)(f_d·u − f_c)                 (newtons)
         I'     = clip_norm(I + e, i_clip)          (newton·steps)
