@@ -163,8 +163,8 @@ class BlockSpec(_Spec):
     kind: ClassVar[str] = "block"
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {"size": (0.07, 0.16)}
     MASS: ClassVar[float] = 0.3  #: kg
-    STATIC_FRICTION: ClassVar[float] = 1.0
-    DYNAMIC_FRICTION: ClassVar[float] = 0.8
+    STATIC_FRICTION: ClassVar[float] = 2.0
+    DYNAMIC_FRICTION: ClassVar[float] = 1.6
 
     def _check(self) -> None:
         if len(self.size) != 3:

@@ -1,0 +1,210 @@
+"""Shared machinery of the three TAC tasks.
+
+Every task: a Panda at the table's edge (base at x = -0.615 m, facing +x), one procedurally
+generated object per parallel env built from a variation of the chosen split, the paper's
+observation extras (EE pose, gripper width, EE contact force, then the task's own), and a
+dense reward made of named terms computed from per-step measures (``_measures``): each term is
+in ``info["reward_<term>"]`` and the dense reward is their sum.
+
+Variations: ``split`` ("train" | "test"), ``variation`` (None: sample one from the split at
+every reset, which rebuilds the scene; an int: always that index), and for the door
+``handle_family`` (a variation group, see ``tac_maniskill.assets.variations``). With a seed,
+the same variation and initial state come back.
+
+Ground-truth semantic keypoints and object axes (``semantic_keypoints()``,
+``object_axes()``) are for evaluation and the TAC (Manual) baseline; they are not in the
+policy's default observation.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+import sapien
+import torch
+
+from mani_skill.agents.robots import Panda
+from mani_skill.envs.sapien_env import BaseEnv
+from mani_skill.sensors.camera import CameraConfig
+from mani_skill.utils import sapien_utils
+from mani_skill.utils.scene_builder.table import TableSceneBuilder
+from mani_skill.utils.structs import Pose
+
+from tac_maniskill import assets
+from tac_maniskill.assets.shapes import ObjectGeometry
+from tac_maniskill.assets.variations import SPLITS, load_variations
+
+#: EE links whose contact forces make up the "EE contact force" (the TCP has no collision shape).
+EE_CONTACT_LINKS = ("panda_leftfinger", "panda_rightfinger", "panda_hand")
+ROBOT_BASE_POSE = sapien.Pose(p=[-0.615, 0.0, 0.0])
+
+
+class TACBaseEnv(BaseEnv):
+    SUPPORTED_ROBOTS = ["panda"]
+    agent: Panda
+
+    TASK: ClassVar[str] = ""  #: key of the variation file
+    DEFAULT_GROUP: ClassVar[str] = "default"
+    REWARD_TERMS: ClassVar[tuple[str, ...]] = ()
+    MAX_DENSE_REWARD: ClassVar[float] = 110.0  #: per-step bound used for normalized_dense
+    CAMERA_EYE: ClassVar[tuple[float, float, float]] = (-0.3, 0.0, 0.6)
+    CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (0.1, 0.0, 0.1)
+    HUMAN_CAMERA_EYE: ClassVar[tuple[float, float, float]] = (-0.2, -0.7, 0.7)
+    HUMAN_CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (0.05, 0.0, 0.2)
+
+    def __init__(
+        self,
+        *args,
+        robot_uids: str = "panda",
+        split: str = "train",
+        variation: int | None = None,
+        variation_group: str | None = None,
+        robot_init_qpos_noise: float = 0.02,
+        **kwargs,
+    ):
+        if split not in SPLITS:
+            raise ValueError(f"unknown split {split!r}; allowed {list(SPLITS)}")
+        self.split = split
+        self.variation_group = variation_group or self.DEFAULT_GROUP
+        self.specs = load_variations(self.TASK, split, self.variation_group)
+        if variation is not None:
+            if isinstance(variation, bool) or not isinstance(variation, (int, np.integer)) or not 0 <= variation < len(self.specs):
+                raise ValueError(
+                    f"variation={variation!r} is not valid for the {split} split of {self.TASK}/{self.variation_group}: "
+                    f"allowed None or an int in [0, {len(self.specs) - 1}]"
+                )
+            variation = int(variation)
+        self.fixed_variation = variation
+        self.robot_init_qpos_noise = robot_init_qpos_noise
+        kwargs.setdefault("control_mode", "pd_ee_delta_pose")
+        if variation is None:
+            kwargs.setdefault("reconfiguration_freq", 1)  # a new object at every reset
+        self._prev_measures: dict[str, torch.Tensor] | None = None
+        self._last_measures: dict[str, torch.Tensor] | None = None
+        super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    # ------------------------------------------------------------------ cameras
+    @property
+    def _default_sensor_configs(self):
+        pose = sapien_utils.look_at(eye=self.CAMERA_EYE, target=self.CAMERA_TARGET)
+        return [CameraConfig("base_camera", pose, 128, 128, np.pi / 2, 0.01, 100)]
+
+    @property
+    def _default_human_render_camera_configs(self):
+        pose = sapien_utils.look_at(eye=self.HUMAN_CAMERA_EYE, target=self.HUMAN_CAMERA_TARGET)
+        return CameraConfig("render_camera", pose, 512, 512, 1.0, 0.01, 100)
+
+    # ------------------------------------------------------------------ loading
+    def _load_agent(self, options: dict):
+        super()._load_agent(options, ROBOT_BASE_POSE)
+
+    def _load_scene(self, options: dict):
+        self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
+        self.table_scene.build()
+        if self.fixed_variation is not None:
+            idx = np.full(self.num_envs, self.fixed_variation)
+        else:
+            idx = np.asarray(self._batched_episode_rng.randint(0, len(self.specs)))
+        self.variation_idx = torch.as_tensor(idx, device=self.device)
+        self.episode_specs = [self.specs[i] for i in idx]
+        geometries = [assets.generate(spec) for spec in self.episode_specs]
+        self._object_links = self._build_objects(geometries)
+        self._setup_keypoints(geometries)
+
+    def _build_objects(self, geometries: list[ObjectGeometry]) -> dict[str, Any]:
+        """Build one object per parallel env (per-env builders, then merge); return the
+        merged ManiSkill links/actors by geometry link name."""
+        raise NotImplementedError
+
+    def _setup_keypoints(self, geometries: list[ObjectGeometry]) -> None:
+        self.keypoint_names = list(geometries[0].keypoints)
+        self._axes_link = geometries[0].axes_link
+        groups: dict[str, list[int]] = {}
+        for k, name in enumerate(self.keypoint_names):
+            groups.setdefault(geometries[0].keypoints[name][0], []).append(k)
+        self._keypoint_groups = {}
+        for link, ks in groups.items():
+            local = np.stack([[g.keypoints[self.keypoint_names[k]][1] for k in ks] for g in geometries])
+            self._keypoint_groups[link] = (ks, torch.as_tensor(local, dtype=torch.float32, device=self.device))
+
+    # ------------------------------------------------------------------ ground truth
+    def semantic_keypoints(self) -> torch.Tensor:
+        """World-frame semantic keypoints (num_envs, K, 3), m, in ``keypoint_names`` order."""
+        out = torch.empty(self.num_envs, len(self.keypoint_names), 3, device=self.device)
+        for link, (ks, local) in self._keypoint_groups.items():
+            mat = self._object_links[link].pose.to_transformation_matrix()
+            out[:, ks] = local @ mat[:, :3, :3].transpose(1, 2) + mat[:, None, :3, 3]
+        return out
+
+    def object_axes(self) -> torch.Tensor:
+        """Object axes (num_envs, 3, 3): column i is the object's i-th axis in the world frame."""
+        return self._object_links[self._axes_link].pose.to_transformation_matrix()[:, :3, :3]
+
+    # ------------------------------------------------------------------ episode
+    def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        with torch.device(self.device):
+            self.table_scene.initialize(env_idx)
+            self._initialize_object(env_idx, options)
+        self._prev_measures = None
+
+    def _initialize_object(self, env_idx: torch.Tensor, options: dict) -> None:
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ measures, evaluate, reward
+    def ee_contact_force(self) -> torch.Tensor:
+        """Net contact force on the fingers and hand (num_envs, 3), N, world frame: the force the
+        environment applies to the EE."""
+        return self.agent.robot.get_net_contact_forces(list(EE_CONTACT_LINKS)).sum(dim=1)
+
+    def _measures(self) -> dict[str, torch.Tensor]:
+        """Per-env scalars the reward and success are computed from (each (num_envs,))."""
+        raise NotImplementedError
+
+    def _success(self, m: dict[str, torch.Tensor]) -> torch.Tensor:
+        raise NotImplementedError
+
+    def _reward_terms(self, prev: dict, cur: dict, success: torch.Tensor) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+    def evaluate(self) -> dict:
+        cur = self._measures()
+        prev = self._prev_measures if self._prev_measures is not None else cur
+        self._last_measures = cur
+        success = self._success(cur)
+        terms = self._reward_terms(prev, cur, success)
+        info = {"success": success, "variation": self.variation_idx.clone()}
+        info.update(cur)
+        info.update({f"reward_{k}": v for k, v in terms.items()})
+        return info
+
+    def _before_control_step(self):
+        self._prev_measures = self._last_measures
+
+    def compute_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return sum(info[f"reward_{k}"] for k in self.REWARD_TERMS)
+
+    def compute_normalized_dense_reward(self, obs: Any, action: torch.Tensor, info: dict):
+        return self.compute_dense_reward(obs, action, info) / self.MAX_DENSE_REWARD
+
+    # ------------------------------------------------------------------ observations
+    def _get_obs_extra(self, info: dict):
+        qpos = self.agent.robot.get_qpos()
+        obs = dict(
+            tcp_pose=self.agent.tcp.pose.raw_pose,
+            gripper_width=qpos[:, -2:].sum(dim=1, keepdim=True),
+            ee_force=self.ee_contact_force(),
+        )
+        obs.update(self._task_obs(info))
+        return obs
+
+    def _task_obs(self, info: dict) -> dict[str, torch.Tensor]:
+        raise NotImplementedError
+
+
+def pose_from_xyz_yaw(xyz: torch.Tensor, yaw: torch.Tensor) -> Pose:
+    """Batched pose from positions (B, 3) m and yaw angles about world z (B,) rad."""
+    q = torch.zeros(len(yaw), 4, device=yaw.device)
+    q[:, 0] = torch.cos(yaw / 2)
+    q[:, 3] = torch.sin(yaw / 2)
+    return Pose.create_from_pq(p=xyz, q=q)
