@@ -50,6 +50,7 @@ class TACBaseEnv(BaseEnv):
     MAX_DENSE_REWARD: ClassVar[float] = 110.0  #: per-step bound used for normalized_dense
     CAMERA_EYE: ClassVar[tuple[float, float, float]] = (-0.3, 0.0, 0.6)
     CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (0.1, 0.0, 0.1)
+    CAMERA_FOV: ClassVar[float] = 1.0  #: rad, vertical
     HUMAN_CAMERA_EYE: ClassVar[tuple[float, float, float]] = (-0.2, -0.7, 0.7)
     HUMAN_CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (0.05, 0.0, 0.2)
 
@@ -88,7 +89,7 @@ class TACBaseEnv(BaseEnv):
     @property
     def _default_sensor_configs(self):
         pose = sapien_utils.look_at(eye=self.CAMERA_EYE, target=self.CAMERA_TARGET)
-        return [CameraConfig("base_camera", pose, 128, 128, np.pi / 2, 0.01, 100)]
+        return [CameraConfig("base_camera", pose, 128, 128, self.CAMERA_FOV, 0.01, 100)]
 
     @property
     def _default_human_render_camera_configs(self):

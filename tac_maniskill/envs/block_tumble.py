@@ -38,8 +38,8 @@ SUCCESS_ANGLE = float(np.deg2rad(15.0))  #: rad
 class BlockTumbleEnv(TACBaseEnv):
     TASK = "block_tumble"
     REWARD_TERMS = ("distance", "orientation", "success", "time")
-    CAMERA_EYE = (-0.3, 0.0, 0.45)
-    CAMERA_TARGET = (0.1, 0.0, 0.06)
+    CAMERA_EYE = (0.12, -0.38, 0.34)
+    CAMERA_TARGET = (0.09, 0.0, 0.07)
 
     def _build_objects(self, geometries):
         material = sapien.physx.PhysxMaterial(BlockSpec.STATIC_FRICTION, BlockSpec.DYNAMIC_FRICTION, 0.0)

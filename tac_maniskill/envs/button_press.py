@@ -37,8 +37,8 @@ JOINT_DOWN = sapien.Pose(q=[0.7071068, 0.0, 0.7071068, 0.0])  # joint x axis -> 
 class ButtonPressEnv(TACBaseEnv):
     TASK = "button_press"
     REWARD_TERMS = ("distance", "press", "success", "time")
-    CAMERA_EYE = (-0.25, 0.0, 0.45)
-    CAMERA_TARGET = (0.05, 0.0, 0.05)
+    CAMERA_EYE = (0.10, -0.30, 0.30)
+    CAMERA_TARGET = (0.05, 0.0, 0.07)
 
     def _build_objects(self, geometries):
         arts = []

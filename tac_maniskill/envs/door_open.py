@@ -57,8 +57,8 @@ class DoorOpenEnv(TACBaseEnv):
     DEFAULT_GROUP = "simple"
     REWARD_TERMS = ("distance", "handle", "door", "success", "time", "force")
     MAX_DENSE_REWARD = 120.0
-    CAMERA_EYE = (-0.35, -0.25, 0.55)
-    CAMERA_TARGET = (0.12, 0.0, 0.33)
+    CAMERA_EYE = (-0.02, -0.30, 0.55)
+    CAMERA_TARGET = (0.09, 0.02, 0.32)
     HUMAN_CAMERA_EYE = (-0.45, -0.75, 0.75)
     HUMAN_CAMERA_TARGET = (0.1, 0.0, 0.3)
 

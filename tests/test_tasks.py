@@ -1,0 +1,289 @@
+"""The three registered tasks: gymnasium API conformance, determinism, reward terms, success
+and the door latch (CPU sim, one env per process)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_reset_return_type, data_equivalence
+from gymnasium.utils.passive_env_checker import check_action_space, check_observation_space, env_reset_passive_checker, env_step_passive_checker
+from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+import tac_maniskill  # noqa: F401  (registers the tasks)
+from tac_maniskill.envs.button_press import PRESS_FRACTION
+from tac_maniskill.envs.door_open import LATCH_RELEASE, SUCCESS_ANGLE
+
+ENV_IDS = ["TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1"]
+
+
+def make(env_id, **kwargs):
+    kwargs.setdefault("obs_mode", "state")
+    return gym.make(env_id, **kwargs)
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_gymnasium_env_checker(env_id):
+    """The checks of gymnasium's env checker that ManiSkill's own tasks pass through
+    CPUGymWrapper (its full ``check_env`` also fails on PushCube-v1: ManiSkill keeps its own
+    RNGs rather than ``env.np_random``)."""
+    env = CPUGymWrapper(make(env_id, split="test", variation=0))
+    check_observation_space(env.observation_space)
+    check_action_space(env.action_space)
+    check_reset_return_type(env)
+    env_reset_passive_checker(env, seed=5)  # obs within the observation space, info a dict
+    env.action_space.seed(5)
+    for _ in range(5):
+        obs, reward, terminated, truncated, info = env_step_passive_checker(env, env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        assert isinstance(reward, float) and isinstance(terminated, bool) and isinstance(truncated, bool)
+    action = env.action_space.sample()
+    transitions = []
+    for _ in range(2):  # seeded reset and step determinism
+        obs, _ = env.reset(seed=9)
+        transitions.append((obs, *env.step(action)[:4]))
+    assert data_equivalence(transitions[0], transitions[1])
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_random_steps_finite_and_info_terms(env_id):
+    env = make(env_id, reward_mode="dense")
+    obs, info = env.reset(seed=3)
+    u = env.unwrapped
+    env.action_space.seed(3)
+    for _ in range(200):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        assert torch.isfinite(obs).all()
+        assert torch.isfinite(reward).all()
+        terms = sum(info[f"reward_{k}"] for k in u.REWARD_TERMS)
+        assert torch.allclose(reward, terms)
+        if (terminated | truncated).any():
+            obs, info = env.reset()
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_same_seed_same_variation_and_rollout(env_id):
+    def rollout(seed):
+        env = make(env_id)
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(0)
+        out = [obs.clone()]
+        for _ in range(15):
+            obs, reward, *_ = env.step(torch.as_tensor(rng.uniform(-1, 1, size=7), dtype=torch.float32))
+            out.append(obs.clone())
+            out.append(reward.reshape(1, 1).clone())
+        spec = env.unwrapped.episode_specs[0]
+        env.close()
+        return spec, out
+
+    spec_a, a = rollout(11)
+    spec_b, b = rollout(11)
+    assert spec_a == spec_b
+    for x, y in zip(a, b):
+        assert torch.allclose(x, y, atol=1e-5)
+    # a different seed gives another variation for at least one of a few seeds
+    specs = {rollout(s)[0].spec_hash() for s in (1, 2, 3)}
+    assert len(specs) > 1
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_variation_and_split_errors(env_id):
+    with pytest.raises(ValueError, match="split"):
+        make(env_id, split="validation")
+    with pytest.raises(ValueError, match=r"variation=15 .*\[0, 14\]"):
+        make(env_id, split="test", variation=15)
+    with pytest.raises(ValueError, match="variation"):
+        make(env_id, split="test", variation="3")
+
+
+def test_door_handle_family_error():
+    with pytest.raises(ValueError, match="config_a"):
+        make("TAC-DoorOpen-v1", handle_family="wooden")
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_moving_toward_target_is_rewarded(env_id):
+    env = make(env_id, reward_mode="dense", split="test", variation=1)
+    env.reset(seed=0)
+    u = env.unwrapped
+    target = {"TAC-ButtonPress-v1": "button_center", "TAC-BlockTumble-v1": "top_center_2", "TAC-DoorOpen-v1": "handle_middle"}[env_id]
+    k = u.keypoint_names.index(target)
+    err = u.semantic_keypoints()[0, k] - u.agent.tcp.pose.p[0]
+    action = torch.zeros(7)
+    action[:3] = 0.3 * err / err.norm()  # 3 cm toward the target, gripper as commanded below
+    action[6] = -1.0
+    _, _, _, _, info = env.step(action)
+    assert info["reward_distance"].item() > 0.0
+    action[:3] = -action[:3]
+    _, _, _, _, info = env.step(action)
+    assert info["reward_distance"].item() < 0.0
+    env.close()
+
+
+def test_button_pressed_past_threshold_succeeds():
+    env = make("TAC-ButtonPress-v1", reward_mode="dense", split="test", variation=2)
+    env.reset(seed=0)
+    u = env.unwrapped
+    travel = u.travel[0].item()
+    # hold the cap pressed with a stiff drive target (as a finger would)
+    joint = u.button_box.active_joints[0]
+    joint.set_drive_properties(stiffness=1e4, damping=50.0)
+    joint.set_drive_target(torch.tensor([0.95 * travel]))
+    _, reward, terminated, _, info = env.step(torch.zeros(7))
+    assert info["press_fraction"].item() >= PRESS_FRACTION
+    assert info["success"].item() and terminated.item()
+    assert info["reward_success"].item() == 100.0
+    assert info["reward_press"].item() > 0.0
+    # released, the spring brings it back up and success goes away
+    joint.set_drive_properties(stiffness=300.0, damping=5.0)
+    joint.set_drive_target(torch.tensor([0.0]))
+    for _ in range(10):
+        _, _, _, _, info = env.step(torch.zeros(7))
+    assert info["press_fraction"].item() < 0.1 and not info["success"].item()
+    env.close()
+
+
+def test_button_spring_holds_against_gravity():
+    env = make("TAC-ButtonPress-v1", split="test", variation=0)
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(torch.zeros(7))
+    assert abs(env.unwrapped.press_fraction().item()) < 0.02
+    env.close()
+
+
+def test_block_tumbled_pose_succeeds():
+    env = make("TAC-BlockTumble-v1", reward_mode="dense", split="test", variation=0)
+    env.reset(seed=0)
+    u = env.unwrapped
+    assert abs(u.tumble_angle().item() - np.pi / 2) < 1e-3
+    pose = u.block.pose
+    # rotate +90° about the block's own y axis: its -x face ends up facing +z
+    half = torch.tensor([np.cos(np.pi / 4), 0.0, np.sin(np.pi / 4), 0.0], dtype=torch.float32)
+    from mani_skill.utils.geometry.rotation_conversions import quaternion_multiply
+
+    q = quaternion_multiply(pose.q, half[None])
+    p = pose.p.clone()
+    p[:, 2] = u.block_size[0, 0] / 2 + 0.002  # resting on the former -x face
+    u.block.set_pose(type(pose).create_from_pq(p, q))
+    _, _, terminated, _, info = env.step(torch.zeros(7))
+    assert info["tumble_angle"].item() < 0.05
+    assert info["success"].item() and terminated.item()
+    assert info["reward_orientation"].item() > 10.0  # θ fell by ~π/2 in one step
+    env.close()
+
+
+def _door_with_opening_torque():
+    env = make("TAC-DoorOpen-v1", reward_mode="dense", split="test", variation=0)
+    env.reset(seed=0)
+    u = env.unwrapped
+    hinge, spindle = u.door.active_joints
+    hinge.set_drive_properties(stiffness=60.0, damping=1.0)  # an opening torque (~60 N·m toward 1 rad)
+    hinge.set_drive_target(torch.tensor([1.0]))
+    return env, u, spindle
+
+
+def test_door_latch_holds_with_handle_at_rest():
+    env, u, _ = _door_with_opening_torque()
+    for _ in range(20):
+        _, _, _, _, info = env.step(torch.zeros(7))
+    assert u.door_angle().item() == pytest.approx(0.0, abs=1e-6)
+    assert not info["success"].item()
+    env.close()
+
+
+def test_door_opens_with_handle_past_70_degrees_and_stays_unlatched():
+    env, u, spindle = _door_with_opening_torque()
+    spindle.set_drive_properties(stiffness=50.0, damping=1.0)
+    spindle.set_drive_target(torch.tensor([LATCH_RELEASE + 0.15]))
+    for _ in range(15):
+        _, _, _, _, info = env.step(torch.zeros(7))
+    assert u.handle_angle().item() > LATCH_RELEASE
+    opened = u.door_angle().item()
+    assert opened > 0.03
+    assert info["reward_door"].item() > 0.0
+    # the handle springs back; the open door does not re-latch
+    spindle.set_drive_properties(stiffness=0.5, damping=0.02)
+    spindle.set_drive_target(torch.tensor([0.0]))
+    for _ in range(60):
+        _, _, terminated, _, info = env.step(torch.zeros(7))
+    assert u.handle_angle().item() < 0.2
+    assert u.door_angle().item() > SUCCESS_ANGLE
+    assert info["success"].item()
+    env.close()
+
+
+def test_handle_below_release_keeps_door_shut():
+    env, u, spindle = _door_with_opening_torque()
+    spindle.set_drive_properties(stiffness=50.0, damping=1.0)
+    spindle.set_drive_target(torch.tensor([LATCH_RELEASE - 0.15]))
+    for _ in range(20):
+        env.step(torch.zeros(7))
+    assert u.handle_angle().item() == pytest.approx(LATCH_RELEASE - 0.15, abs=0.05)
+    assert u.door_angle().item() == pytest.approx(0.0, abs=1e-6)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_ground_truth_keypoints_and_axes(env_id):
+    env = make(env_id, obs_mode="state_dict", split="test", variation=3)
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    kp = u.semantic_keypoints()
+    axes = u.object_axes()
+    assert kp.shape == (1, len(u.keypoint_names), 3) and torch.isfinite(kp).all()
+    assert torch.allclose(axes[0] @ axes[0].T, torch.eye(3), atol=1e-5)
+    # not part of the policy's default observation
+    assert not any("keypoint" in key or "axes" in key for key in obs["extra"])
+    env.close()
+
+
+@pytest.mark.parametrize("obs_mode", ["state_dict", "rgbd", "pointcloud"])
+def test_observation_modes(obs_mode):
+    env = make("TAC-DoorOpen-v1", obs_mode=obs_mode, split="test", variation=0)
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(torch.zeros(7))
+    if obs_mode == "state_dict":
+        assert obs["extra"]["door_angle"].shape == (1, 1)
+    elif obs_mode == "rgbd":
+        cam = obs["sensor_data"]["base_camera"]
+        assert cam["rgb"].shape == (1, 128, 128, 3) and cam["depth"].shape == (1, 128, 128, 1)
+    else:
+        assert obs["pointcloud"]["xyzw"].shape[-1] == 4
+    env.close()
+
+
+def test_segmentation_camera_sees_the_object():
+    env = make("TAC-DoorOpen-v1", obs_mode="rgb+depth+segmentation", split="test", variation=0)
+    obs, _ = env.reset(seed=0)
+    seg = obs["sensor_data"]["base_camera"]["segmentation"][0, ..., 0]
+    handle_id = env.unwrapped.door.links_map["handle"].per_scene_id[0]
+    assert (seg == handle_id).sum() > 50  # the handle is in view
+    env.close()
+
+
+def test_other_control_modes_and_bad_modes():
+    env = make("TAC-ButtonPress-v1", control_mode="pd_joint_delta_pos")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    env.close()
+    with pytest.raises(Exception, match="joint_velocity_magic"):
+        make("TAC-ButtonPress-v1", control_mode="joint_velocity_magic")
+    with pytest.raises(Exception, match="banana"):
+        make("TAC-ButtonPress-v1", obs_mode="banana")
+
+
+def test_record_episode_writes_video(tmp_path):
+    from mani_skill.utils.wrappers import RecordEpisode
+
+    env = make("TAC-BlockTumble-v1", render_mode="rgb_array", split="test", variation=0)
+    env = RecordEpisode(env, output_dir=str(tmp_path), save_trajectory=False, max_steps_per_video=10)
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    env.close()
+    videos = list(tmp_path.glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
