@@ -1,0 +1,81 @@
+"""Simulation speed of the three tasks next to ManiSkill's PushCube-v1, measured in one run.
+
+State observations, ``pd_ee_delta_pose``, small random actions, CPU sim (one env each). The
+envs are stepped in interleaved rounds so that machine noise hits all of them alike; the
+reported rate is the median over rounds of control steps per second (resets excluded; reset
+time is reported separately). ``ratio`` = task rate / PushCube-v1 rate.
+
+    python baselines/bench_env.py --out results/bench_env.json
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import mani_skill.envs  # noqa: F401
+import numpy as np
+import torch
+import tyro
+from tqdm import tqdm
+
+import tac_maniskill  # noqa: F401
+
+TASK_IDS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1")
+REFERENCE_ID = "PushCube-v1"
+
+
+@dataclass
+class Args:
+    out: Path = Path("results/bench_env.json")
+    rounds: int = 7
+    steps_per_round: int = 120
+    seed: int = 0
+
+
+def main(args: Args) -> dict:
+    if args.rounds < 1 or args.steps_per_round < 1:
+        raise ValueError(f"rounds={args.rounds} and steps_per_round={args.steps_per_round} must be >= 1")
+    ids = (REFERENCE_ID, *TASK_IDS)
+    envs = {i: gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in ids}
+    rng = np.random.default_rng(args.seed)
+    rates: dict[str, list[float]] = {i: [] for i in ids}
+    resets: dict[str, list[float]] = {i: [] for i in ids}
+    for env_id, env in envs.items():
+        env.reset(seed=args.seed)
+        env.step(torch.zeros(7))  # warm-up
+    for _ in tqdm(range(args.rounds), desc="rounds"):
+        for env_id, env in envs.items():
+            t0 = time.perf_counter()
+            env.reset()
+            resets[env_id].append(time.perf_counter() - t0)
+            actions = torch.as_tensor(rng.uniform(-0.3, 0.3, size=(args.steps_per_round, 7)), dtype=torch.float32)
+            t0 = time.perf_counter()
+            for a in actions:
+                env.step(a)
+            rates[env_id].append(args.steps_per_round / (time.perf_counter() - t0))
+    for env in envs.values():
+        env.close()
+    ref = statistics.median(rates[REFERENCE_ID])
+    result = {}
+    for env_id in ids:
+        rate = statistics.median(rates[env_id])
+        result[env_id] = {
+            "steps_per_s": round(rate, 1),
+            "ratio": round(rate / ref, 3),
+            "reset_s": round(statistics.median(resets[env_id]), 4),
+        }
+    print(f"{'env id':24s} {'steps/s':>9s} {'ratio':>7s} {'reset s':>8s}")
+    for env_id, r in result.items():
+        print(f"{env_id:24s} {r['steps_per_s']:9.1f} {r['ratio']:7.3f} {r['reset_s']:8.4f}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    return result
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
