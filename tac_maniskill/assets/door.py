@@ -118,12 +118,13 @@ def _lever(spec: DoorSpec) -> tuple[list, dict[str, np.ndarray]]:
         mesh = tube_mesh(line, c / 2)
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
         at = lambda f: np.array([np.interp(f * arc[-1], arc, line[:, k]) for k in range(3)])  # noqa: E731
-        top = at(0.8) + np.array([0.0, 0.0, c / 2])
+        bend = 0.8 * CURVE_BEND  # the tube's cross-section is tilted by the bend there
+        top = at(0.8) + (c / 2) * np.array([0.0, np.sin(bend), np.cos(bend)])
         return [MeshShape(mesh, key="curved_lever")], {"handle_middle": at(0.5), "handle_end": line[-1].copy(), "handle_top": top}
     if fam in ("config_a", "config_b"):
         t, h = PADDLE_THICKNESS, PADDLE_HEIGHT
         tip = CylinderShape(radius=h / 2, half_length=t / 2, pos=(0, L, 0))
-        kp_paddle = {**kp, "handle_top": np.array([0.0, 0.8 * L, h / 2])}
+        kp_paddle = {**kp, "handle_top": np.array([0.0, 0.8 * L, h / 2]), "handle_end": np.array([0.0, L + h / 2, 0.0])}
         if fam == "config_a":
             return [BoxShape(half_size=(t / 2, L / 2, h / 2), pos=(0, L / 2, 0)), tip], kp_paddle
         grip = CONFIG_B_GRIP_FRACTION * L
@@ -141,10 +142,12 @@ def door_geometry(spec: DoorSpec) -> ObjectGeometry:
     W, H, t = spec.panel_width, spec.panel_height, spec.panel_thickness
     top = PANEL_BOTTOM + H
     post_h = top + 0.03
+    # the panel's hinge-side corner swings on a circle of this radius about the hinge line
+    hinge_clear = float(np.hypot(t / 2, HINGE_GAP)) + 0.002
     frame = LinkGeometry(
         [
             # hinge-side post, free-edge post (the jamb) and lintel; all clear of the panel's sweep
-            BoxShape(half_size=(t / 2, POST_WIDTH / 2, post_h / 2), pos=(0, POST_WIDTH / 2 + 0.002, post_h / 2)),
+            BoxShape(half_size=(t / 2, POST_WIDTH / 2, post_h / 2), pos=(0, hinge_clear + POST_WIDTH / 2, post_h / 2)),
             BoxShape(half_size=(t / 2, POST_WIDTH / 2, post_h / 2), pos=(0, -W - HINGE_GAP - 0.012 - POST_WIDTH / 2, post_h / 2)),
             BoxShape(half_size=(t / 2, W / 2 + POST_WIDTH + 0.01, 0.015), pos=(0, -W / 2, post_h + 0.015)),
         ],

@@ -50,6 +50,8 @@ class _Spec:
             value = getattr(self, f.name)
             if isinstance(value, list):  # JSON gives lists; keep specs hashable
                 object.__setattr__(self, f.name, tuple(value))
+            elif str(f.type).startswith("tuple") and not isinstance(value, tuple):
+                raise ValueError(f"{type(self).__name__}.{f.name}={value!r} must be a list of numbers")
         for name, (lo, hi) in self.RANGES.items():
             value = getattr(self, name)
             if isinstance(value, tuple):

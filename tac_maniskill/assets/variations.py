@@ -99,6 +99,10 @@ def _load_file(path: str) -> dict[str, dict[str, tuple]]:
         raise ValueError(f"variation file {p} is not valid JSON: {e}") from None
     if not isinstance(data, dict) or not isinstance(data.get("groups"), dict):
         raise ValueError(f"variation file {p} must be an object with a 'groups' mapping")
+    task = p.stem
+    if data.get("task", task) != task:
+        raise ValueError(f"variation file {p} says task {data.get('task')!r}; expected {task!r}")
+    kind = {"button_press": "button", "block_tumble": "block", "door_open": "door"}.get(task)
     groups = {}
     for group, splits in data["groups"].items():
         if not isinstance(splits, dict) or set(splits) != set(SPLITS):
@@ -114,6 +118,10 @@ def _load_file(path: str) -> dict[str, dict[str, tuple]]:
                     out.append(S.spec_from_dict(entry))
                 except (ValueError, TypeError) as e:
                     raise ValueError(f"variation file {p}: {group}/{split}[{i}] is malformed: {e}") from None
+            if kind is not None and any(spec.kind != kind for spec in out):
+                raise ValueError(f"variation file {p}: {group}/{split} holds specs that are not of kind {kind!r}")
+            if len({spec.spec_hash() for spec in out}) != len(out):
+                raise ValueError(f"variation file {p}: {group}/{split} lists the same spec twice")
             parsed[split] = tuple(out)
         overlap = {s.spec_hash() for s in parsed["train"]} & {s.spec_hash() for s in parsed["test"]}
         if overlap:
