@@ -1,0 +1,77 @@
+"""Evaluate a trained policy on the 15 held-out test variations of its task.
+
+    python baselines/evaluate.py --env-id TAC-DoorOpen-v1 --checkpoint runs/TAC-DoorOpen-v1/tac_manual/seed0/final.zip --out F.json
+
+The checkpoint's run (its ``config.json`` beside it or one folder up, or the ``<zip>.json``
+sidecar of a shipped policy) names the task and method it was trained for; evaluating it on
+another task or with another method is an error. Writes JSON with ``env_id``, ``method``,
+``seed``, ``success_rate`` and per-variation results; ``--video`` writes an MP4 of the first
+episode.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import tyro
+
+from tac_maniskill.training import check_env_id, check_method, evaluate_policy
+
+
+@dataclass
+class Args:
+    env_id: str
+    checkpoint: Path
+    out: Optional[Path] = None
+    method: Optional[str] = None
+    """defaults to the method recorded with the checkpoint"""
+    episodes_per_variation: int = 3
+    variations: int = 15
+    keypoints: str = "ground_truth"
+    handle_family: Optional[str] = None
+    seed: int = 0
+    video: Optional[Path] = None
+
+
+def checkpoint_metadata(checkpoint: Path) -> dict:
+    """The run config recorded with a checkpoint (env_id, method, seed)."""
+    for candidate in (checkpoint.with_suffix(".json"), checkpoint.parent / "config.json", checkpoint.parent.parent / "config.json"):
+        if candidate.exists():
+            meta = json.loads(candidate.read_text())
+            if "env_id" in meta and "method" in meta:
+                return meta
+    raise FileNotFoundError(f"no run metadata (config.json or {checkpoint.with_suffix('.json').name}) found for {checkpoint}")
+
+
+def main(args: Args) -> dict:
+    check_env_id(args.env_id)
+    if not args.checkpoint.exists():
+        raise FileNotFoundError(f"checkpoint {args.checkpoint} does not exist")
+    meta = checkpoint_metadata(args.checkpoint)
+    method = args.method or meta["method"]
+    check_method(method)
+    if meta["env_id"] != args.env_id:
+        raise ValueError(f"checkpoint {args.checkpoint} was trained on {meta['env_id']}, not {args.env_id}")
+    if meta["method"] != method:
+        raise ValueError(f"checkpoint {args.checkpoint} was trained with method {meta['method']!r}, not {method!r}")
+    if args.episodes_per_variation < 1 or not 1 <= args.variations <= 15:
+        raise ValueError("episodes_per_variation must be >= 1 and variations in [1, 15]")
+    from stable_baselines3 import PPO
+
+    model = PPO.load(args.checkpoint, device="cpu")
+    res = evaluate_policy(model, args.env_id, method, range(args.variations), args.episodes_per_variation, seed=args.seed,
+                          keypoints=args.keypoints, handle_family=args.handle_family, video_path=args.video, progress=True)
+    out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
+           "handle_family": args.handle_family, "keypoints": args.keypoints, **res}
+    print(f"{args.env_id} {method}: success {res['success_rate']:.3f} over {len(res['results'])} episodes")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

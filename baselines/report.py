@@ -1,0 +1,115 @@
+"""Gather training runs into the results table, a JSON summary and learning curves.
+
+    python baselines/report.py --run-dir runs --out results
+
+Reads every ``<run-dir>/<env id>/<method>/seed<k>/eval.json`` (held-out success vs env steps,
+written by ``train_ppo.py``); the final success of a run is its last evaluation. Writes
+``<out>/table.md`` (mean (std) over seeds beside the paper's Table I), ``<out>/summary.json``
+(``{env id: {method: {mean, std, seeds, env_steps}}}``) and ``<out>/curves_<env id>.png``
+(success vs env steps, mean ± std over seeds, every method).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import tyro
+
+from tac_maniskill.training import ENV_IDS, METHODS
+
+#: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds.
+PAPER = {
+    "TAC-ButtonPress-v1": {"ee_space": (0.98, 0.01), "tac_manual": (1.0, 0.0), "tac_keypoints_axes": (1.0, 0.0)},
+    "TAC-BlockTumble-v1": {"ee_space": (0.487, 0.26), "tac_manual": (0.96, 0.03), "tac_keypoints_axes": (0.932, 0.04)},
+    "TAC-DoorOpen-v1": {"ee_space": (0.0, 0.0), "tac_manual": (0.97, 0.01), "tac_keypoints_axes": (0.94, 0.05)},
+}
+
+
+@dataclass
+class Args:
+    run_dir: Path = Path("runs")
+    out: Path = Path("results")
+
+
+def load_runs(run_dir: Path) -> dict:
+    runs: dict = {}
+    for path in sorted(run_dir.glob("*/*/seed*/eval.json")):
+        env_id, method = path.parts[-4], path.parts[-3]
+        evals = json.loads(path.read_text())
+        if env_id in ENV_IDS and method in METHODS and evals:
+            runs.setdefault(env_id, {}).setdefault(method, []).append(evals)
+    return runs
+
+
+def summarise(runs: dict) -> dict:
+    out: dict = {}
+    for env_id, methods in runs.items():
+        for method, seeds in methods.items():
+            finals = [s[-1]["success_rate"] for s in seeds]
+            out.setdefault(env_id, {})[method] = {
+                "mean": round(float(np.mean(finals)), 4),
+                "std": round(float(np.std(finals)), 4),
+                "seeds": len(finals),
+                "env_steps": int(min(s[-1]["env_steps"] for s in seeds)),
+            }
+    return out
+
+
+def table(summary: dict) -> str:
+    lines = ["| task | method | ours: success mean (std) | seeds | env steps | paper |", "|---|---|---|---|---|---|"]
+    for env_id in ENV_IDS:
+        for method in METHODS:
+            s = summary.get(env_id, {}).get(method)
+            paper = PAPER[env_id].get(method)
+            paper_s = f"{paper[0]} ({paper[1]})" if paper else "–"
+            ours = f"{s['mean']:.3f} ({s['std']:.3f})" if s else "not run"
+            lines.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {s['env_steps'] if s else '–'} | {paper_s} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(runs: dict, out: Path) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    paths = []
+    for env_id, methods in runs.items():
+        fig, ax = plt.subplots(figsize=(5, 3.5))
+        for method, seeds in sorted(methods.items()):
+            steps = sorted({e["env_steps"] for s in seeds for e in s})
+            curves = np.array([np.interp(steps, [e["env_steps"] for e in s], [e["success_rate"] for e in s]) for s in seeds])
+            mean, std = curves.mean(0), curves.std(0)
+            ax.plot(steps, mean, label=f"{method} ({len(seeds)} seeds)")
+            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        ax.set_xlabel("policy steps")
+        ax.set_ylabel("success on held-out variations")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(env_id)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = out / f"curves_{env_id}.png"
+        fig.savefig(path, dpi=130)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def main(args: Args) -> dict:
+    runs = load_runs(args.run_dir)
+    if not runs:
+        raise FileNotFoundError(f"no runs with eval.json under {args.run_dir}")
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = summarise(runs)
+    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    (args.out / "table.md").write_text(table(summary))
+    plot_curves(runs, args.out)
+    print(table(summary))
+    return summary
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,189 @@
+"""Train a task policy with stable-baselines3 PPO (the paper's Table III hyperparameters).
+
+    python baselines/train_ppo.py --env-id TAC-DoorOpen-v1 --method tac_keypoints_axes --seed 0
+
+Methods: ``ee_space`` (continuous pd_ee_delta_pose), ``tac_manual``, ``tac_keypoints``,
+``tac_keypoints_axes`` (see ``tac_maniskill.training``). Trains on the train split with
+``--num-envs`` CPU envs (one per subprocess); writes to ``<run-dir>/<env id>/<method>/seed<k>/``:
+
+- ``config.json`` (the arguments), ``state.json`` (progress, eval history, finished flag);
+- ``checkpoints/latest.zip`` every ``--checkpoint-every`` policy steps (``--resume`` continues
+  from it, losing at most one interval), ``final.zip`` at the end;
+- ``eval.json``: success on the held-out test variations every ``--eval-every`` policy steps;
+- TensorBoard logs under ``tb/`` (PPO losses, ``eval/success_rate`` vs env steps).
+
+A run directory that holds a finished run is not overwritten without ``--resume`` or ``--force``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Optional
+
+import tyro
+from tqdm import tqdm
+
+from tac_maniskill.training import HOLD_STEPS, PAPER_PPO, check_env_id, check_method, env_factory, evaluate_policy
+
+#: Policy-step budget per task shared by all methods (see README).
+DEFAULT_BUDGET = {"TAC-ButtonPress-v1": 60_000, "TAC-BlockTumble-v1": 120_000, "TAC-DoorOpen-v1": 300_000}
+
+
+@dataclass
+class Args:
+    env_id: str = "TAC-ButtonPress-v1"
+    method: Literal["ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes"] = "tac_keypoints_axes"
+    seed: int = 0
+    total_steps: Optional[int] = None
+    """policy steps (all envs together); default per task, DEFAULT_BUDGET"""
+    num_envs: int = 4
+    run_dir: Path = Path("runs")
+    checkpoint_every: int = 5_000
+    eval_every: int = 20_000
+    eval_variations: int = 15
+    keypoints: str = "ground_truth"
+    """keypoint provider for tac_keypoints / tac_keypoints_axes: ground_truth or descriptor"""
+    ent_coef: Optional[float] = None
+    resume: bool = False
+    force: bool = False
+    device: str = "cpu"
+
+
+def run_path(args: Args) -> Path:
+    return args.run_dir / args.env_id / args.method / f"seed{args.seed}"
+
+
+def _validate(args: Args) -> int:
+    check_env_id(args.env_id)
+    check_method(args.method)
+    total = args.total_steps if args.total_steps is not None else DEFAULT_BUDGET[args.env_id]
+    if total <= 0:
+        raise ValueError(f"total_steps={total} must be positive")
+    if args.num_envs < 1:
+        raise ValueError(f"num_envs={args.num_envs} must be >= 1")
+    if args.checkpoint_every <= 0 or args.eval_every <= 0:
+        raise ValueError("checkpoint_every and eval_every must be positive")
+    return total
+
+
+def _callbacks(args, out: Path, state: dict, total: int):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Progress(BaseCallback):
+        """tqdm bar, periodic checkpoints (with state.json) and held-out evaluation."""
+
+        def _on_training_start(self):
+            self.bar = tqdm(total=total, initial=self.num_timesteps, desc=f"{args.env_id} {args.method} s{args.seed}", unit="step")
+            self.next_ckpt = (self.num_timesteps // args.checkpoint_every + 1) * args.checkpoint_every
+            self.next_eval = (self.num_timesteps // args.eval_every + 1) * args.eval_every
+
+        def _on_step(self):
+            self.bar.update(self.training_env.num_envs)
+            for info in self.locals.get("infos", []):
+                ep = info.get("episode")
+                if ep is not None:
+                    self.logger.record_mean("rollout/success", float(info.get("success", False)))
+            if self.num_timesteps >= self.next_ckpt:
+                self.next_ckpt += args.checkpoint_every
+                save_checkpoint(self.model, out, state)
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += args.eval_every
+                run_eval(self.model, args, out, state, self.logger)
+            return True
+
+        def _on_training_end(self):
+            self.bar.close()
+
+    return Progress()
+
+
+def save_checkpoint(model, out: Path, state: dict) -> None:
+    ckpt = out / "checkpoints"
+    ckpt.mkdir(parents=True, exist_ok=True)
+    tmp = ckpt / "latest.tmp.zip"
+    model.save(tmp)
+    tmp.replace(ckpt / "latest.zip")  # atomic: a kill mid-save keeps the previous checkpoint
+    state["timesteps"] = int(model.num_timesteps)
+    write_json(out / "state.json", state)
+
+
+def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
+    res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), keypoints=args.keypoints, seed=args.seed)
+    entry = {"env_steps": int(model.num_timesteps), "success_rate": res["success_rate"], "wall_s": round(time.time() - state["start_time"], 1)}
+    state.setdefault("evals", []).append(entry)
+    logger.record("eval/success_rate", res["success_rate"])
+    logger.dump(model.num_timesteps)
+    write_json(out / "eval.json", state["evals"])
+    write_json(out / "state.json", state)
+    return res
+
+
+def write_json(path: Path, data) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    tmp.replace(path)
+
+
+def main(args: Args) -> Path:
+    total = _validate(args)
+    out = run_path(args)
+    state_path = out / "state.json"
+    if state_path.exists() and not (args.resume or args.force):
+        status = "finished" if json.loads(state_path.read_text()).get("finished") else "unfinished"
+        raise FileExistsError(f"{out} already holds a {status} run; pass --resume to continue it or --force to start over")
+    if args.force and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    hp = PAPER_PPO[args.env_id]
+    env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS)
+    fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
+    venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
+    venv.seed(args.seed)
+    batch = hp.n_steps * args.num_envs
+    ckpt = out / "checkpoints" / "latest.zip"
+    if args.resume and ckpt.exists():
+        state = json.loads(state_path.read_text())
+        if state.get("finished"):
+            print(f"{out} is already finished ({state['timesteps']} steps)")
+            return out
+        model = PPO.load(ckpt, env=venv, device=args.device, tensorboard_log=str(out / "tb"))
+        print(f"resuming {out} at {model.num_timesteps} steps")
+    else:
+        state = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
+                 "timesteps": 0, "evals": [], "finished": False, "start_time": time.time()}
+        write_json(out / "config.json", state["config"])
+        model = PPO(
+            "MlpPolicy", venv, n_steps=hp.n_steps, batch_size=max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
+            gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
+            vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=hp.learning_rate, seed=args.seed,
+            tensorboard_log=str(out / "tb"), device=args.device, verbose=0,
+        )
+        write_json(state_path, state)
+    state.setdefault("start_time", time.time())
+    remaining = total - model.num_timesteps
+    if remaining > 0:
+        model.learn(remaining, callback=_callbacks(args, out, state, total), reset_num_timesteps=False, tb_log_name="ppo")
+    save_checkpoint(model, out, state)
+    model.save(out / "final.zip")
+    if not state["evals"] or state["evals"][-1]["env_steps"] != model.num_timesteps:
+        run_eval(model, args, out, state, model.logger)
+    state["finished"] = True
+    state["env_id"], state["method"], state["seed"] = args.env_id, args.method, args.seed
+    write_json(state_path, state)
+    write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "env_steps": int(model.num_timesteps)})
+    venv.close()
+    print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,165 @@
+"""Environments and settings for training and evaluating task policies with stable-baselines3.
+
+One place builds the env a policy sees, for every method, so training, evaluation and the demo
+agree:
+
+- ``ee_space``: the task's continuous ``pd_ee_delta_pose`` actions, each held for
+  ``hold_steps`` control steps (the same decision rate as the TAC methods);
+- ``tac_manual``: TACWrapper over the manual controller set, ground-truth keypoints;
+- ``tac_keypoints``: the manual axes with keypoint targets from the given keypoint provider;
+- ``tac_keypoints_axes``: the automatically generated Keypoints+Axes set, keypoint provider.
+
+Episodes last ``EPISODE_POLICY_STEPS`` policy steps (the paper: 120, door 240); at 10 Hz over
+20 Hz control that is ``hold_steps`` times as many control steps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+METHODS = ("ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes")
+ENV_IDS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1")
+EPISODE_POLICY_STEPS = {"TAC-ButtonPress-v1": 120, "TAC-BlockTumble-v1": 120, "TAC-DoorOpen-v1": 240}
+HOLD_STEPS = 2  #: control steps per policy step (policy 10 Hz, control 20 Hz)
+METHOD_CONTROLLERS = {"tac_manual": "manual", "tac_keypoints": "keypoints", "tac_keypoints_axes": "keypoints+axes"}
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    """The paper's Table III, per task."""
+
+    n_steps: int = 120
+    gamma: float = 0.995
+    ent_coef: float = 0.01
+    learning_rate: float = 2.5e-4
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    gae_lambda: float = 0.95
+    n_minibatches: int = 30
+    n_epochs: int = 4
+    clip_range: float = 0.2
+
+
+PAPER_PPO = {
+    "TAC-ButtonPress-v1": PPOSettings(),
+    "TAC-BlockTumble-v1": PPOSettings(vf_coef=0.1),
+    "TAC-DoorOpen-v1": PPOSettings(n_steps=240, ent_coef=0.01, n_minibatches=40),
+}
+
+
+def check_env_id(env_id: str) -> None:
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; allowed {list(ENV_IDS)}")
+
+
+def check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; allowed {list(METHODS)}")
+
+
+class HoldAction(gym.Wrapper):
+    """Repeat each (continuous) action for ``hold_steps`` env steps, summing rewards."""
+
+    def __init__(self, env: gym.Env, hold_steps: int):
+        super().__init__(env)
+        if hold_steps < 1:
+            raise ValueError(f"hold_steps={hold_steps} must be >= 1")
+        self.hold_steps = hold_steps
+
+    def step(self, action):
+        total = 0.0
+        for _ in range(self.hold_steps):
+            obs, reward, terminated, truncated, info = self.env.step(action)
+            total += float(reward)
+            if terminated or truncated:
+                break
+        return obs, total, terminated, truncated, info
+
+
+def make_policy_env(
+    env_id: str,
+    method: str,
+    split: str = "train",
+    variation: int | None = None,
+    keypoints: Any = "ground_truth",
+    hold_steps: int = HOLD_STEPS,
+    priority_levels: int = 1,
+    render_mode: str | None = None,
+    handle_family: str | None = None,
+    reward_mode: str = "dense",
+) -> gym.Env:
+    """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method."""
+    check_env_id(env_id)
+    check_method(method)
+    kwargs: dict[str, Any] = dict(
+        obs_mode="state",
+        control_mode="pd_ee_delta_pose",
+        split=split,
+        variation=variation,
+        reward_mode=reward_mode,
+        max_episode_steps=EPISODE_POLICY_STEPS[env_id] * hold_steps,
+        render_mode=render_mode,
+    )
+    if handle_family is not None:
+        if env_id != "TAC-DoorOpen-v1":
+            raise ValueError(f"handle_family is only for TAC-DoorOpen-v1, not {env_id}")
+        kwargs["handle_family"] = handle_family
+    env = gym.make(env_id, **kwargs)
+    if method == "ee_space":
+        from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+        return HoldAction(CPUGymWrapper(env), hold_steps)
+    from tac_maniskill.wrapper import TACWrapper, SB3Env
+
+    provider = "ground_truth" if method == "tac_manual" else keypoints
+    tac = TACWrapper(env, controllers=METHOD_CONTROLLERS[method], keypoints=provider, priority_levels=priority_levels, hold_steps=hold_steps)
+    return SB3Env(tac)
+
+
+def env_factory(**kwargs) -> Callable[[], gym.Env]:
+    """A picklable thunk for SB3's vector envs."""
+
+    def thunk():
+        from stable_baselines3.common.monitor import Monitor
+
+        import tac_maniskill  # noqa: F401  (registers the tasks in a subprocess)
+
+        return Monitor(make_policy_env(**kwargs), info_keywords=("success",))
+
+    return thunk
+
+
+def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_variation: int = 1, seed: int = 0,
+                    deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
+                    video_path=None, progress: bool = False) -> dict:
+    """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return}]}``."""
+    import imageio
+    from tqdm import tqdm
+
+    results = []
+    frames: list = []
+    items = [(v, e) for v in variations for e in range(episodes_per_variation)]
+    for k, (v, e) in enumerate(tqdm(items, desc=f"eval {env_id} {method}", disable=not progress)):
+        record = video_path is not None and k == 0
+        env = make_policy_env(env_id, method, split="test", variation=v, keypoints=keypoints,
+                              render_mode="rgb_array" if record else None, handle_family=handle_family)
+        obs, info = env.reset(seed=seed + 1000 * e + v)
+        done, steps, ret, success = False, 0, 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=deterministic)
+            obs, reward, terminated, truncated, info = env.step(action)
+            steps += 1
+            ret += float(reward)
+            success = success or bool(np.asarray(info.get("success", False)).item())
+            done = bool(terminated or truncated)
+            if record:
+                frames.append(np.asarray(env.render()))
+        env.close()
+        results.append({"variation": int(v), "episode": e, "success": success, "steps": steps, "return": round(ret, 3)})
+    if video_path is not None and frames:
+        imageio.mimsave(video_path, [f[0] if f.ndim == 4 else f for f in frames], fps=10)
+    return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}

@@ -1,0 +1,88 @@
+"""PPO training script: bad input, run-directory protection, kill-and-resume, evaluation."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "baselines"))
+
+import evaluate  # noqa: E402
+import report  # noqa: E402
+import train_ppo  # noqa: E402
+
+
+def small_args(tmp_path: Path, **kw) -> train_ppo.Args:
+    base = dict(env_id="TAC-ButtonPress-v1", method="ee_space", total_steps=480, num_envs=1, run_dir=tmp_path,
+                checkpoint_every=120, eval_every=480, eval_variations=1)
+    base.update(kw)
+    return train_ppo.Args(**base)
+
+
+def test_bad_inputs(tmp_path):
+    with pytest.raises(ValueError, match="unknown method 'sac'"):
+        train_ppo.main(small_args(tmp_path, method="sac"))
+    with pytest.raises(ValueError, match="unknown env id"):
+        train_ppo.main(small_args(tmp_path, env_id="TAC-Juggle-v1"))
+    with pytest.raises(ValueError, match="total_steps=0 must be positive"):
+        train_ppo.main(small_args(tmp_path, total_steps=0))
+
+
+def test_finished_run_is_not_overwritten_and_evaluates(tmp_path):
+    out = train_ppo.main(small_args(tmp_path))
+    state = json.loads((out / "state.json").read_text())
+    assert state["finished"] and state["timesteps"] == 480
+    assert json.loads((out / "eval.json").read_text())[-1]["env_steps"] == 480
+    with pytest.raises(FileExistsError, match="finished run"):
+        train_ppo.main(small_args(tmp_path))
+    # --resume on a finished run is a no-op; --force starts over
+    assert train_ppo.main(small_args(tmp_path, resume=True)) == out
+    # evaluation: right task works, another task or method is refused
+    res = evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=out / "final.zip", episodes_per_variation=1, variations=2))
+    assert res["method"] == "ee_space" and len(res["results"]) == 2 and 0.0 <= res["success_rate"] <= 1.0
+    with pytest.raises(ValueError, match="trained on TAC-ButtonPress-v1"):
+        evaluate.main(evaluate.Args(env_id="TAC-DoorOpen-v1", checkpoint=out / "final.zip"))
+    with pytest.raises(ValueError, match="trained with method 'ee_space'"):
+        evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=out / "final.zip", method="tac_manual"))
+    summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results"))
+    assert summary["TAC-ButtonPress-v1"]["ee_space"]["seeds"] == 1
+    assert (tmp_path / "results" / "curves_TAC-ButtonPress-v1.png").stat().st_size > 1000
+
+
+def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
+    cmd = [sys.executable, str(ROOT / "baselines" / "train_ppo.py"), "--env-id", "TAC-ButtonPress-v1", "--method", "ee_space",
+           "--total-steps", "1440", "--num-envs", "1", "--run-dir", str(tmp_path), "--checkpoint-every", "240",
+           "--eval-every", "100000", "--eval-variations", "1"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    out = tmp_path / "TAC-ButtonPress-v1" / "ee_space" / "seed0"
+    deadline = time.time() + 240
+    try:
+        while time.time() < deadline:
+            state_file = out / "state.json"
+            if state_file.exists() and json.loads(state_file.read_text()).get("timesteps", 0) >= 480:
+                break
+            time.sleep(0.5)
+        else:
+            pytest.fail("training made no checkpoint at 480 steps in time")
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    killed_at = json.loads((out / "state.json").read_text())["timesteps"]
+    assert not json.loads((out / "state.json").read_text())["finished"]
+    with pytest.raises(FileExistsError, match="unfinished run"):
+        train_ppo.main(small_args(tmp_path, total_steps=1440, checkpoint_every=240, eval_every=100000))
+    from stable_baselines3 import PPO
+
+    resumed_from = PPO.load(out / "checkpoints" / "latest.zip").num_timesteps
+    assert resumed_from >= killed_at >= 480
+    train_ppo.main(small_args(tmp_path, total_steps=1440, checkpoint_every=240, eval_every=100000, resume=True))
+    state = json.loads((out / "state.json").read_text())
+    assert state["finished"] and state["timesteps"] == 1440
