@@ -1,0 +1,174 @@
+"""Annotate the reference image of a family: ``assets/<family>/reference.png`` +
+``reference_pixels.json`` (format: ``tac_maniskill.keypoints.reference``).
+
+The reference image is the task's policy camera (``base_camera``) on a *training* object
+(train split, ``--variation``, reset ``--seed``), i.e. an image of the kind the descriptors are
+trained on.
+
+Reproducible mode (default): the generator's semantic points (``env.semantic_keypoints()``) are
+projected into the image; the JSON records ``"mode": "projected"``, the env, variation and seed,
+and for each point whether the surface seen at its pixel is the point itself (``visible``) or
+something in front of it (``depth_gap_m``)::
+
+    python baselines/annotate_reference.py --family door
+    python baselines/annotate_reference.py --family all
+
+Interactive mode (matplotlib): click the keypoints in the env's ``keypoint_names`` order (the
+title says which is next); right click / backspace undoes, close the window to save; recorded
+as ``"mode": "interactive"``::
+
+    python baselines/annotate_reference.py --family door --interactive
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+import tyro
+
+import tac_maniskill  # noqa: F401
+from tac_maniskill.keypoints.capture import FAMILIES, render_camera, set_robot_visible
+from tac_maniskill.keypoints.reference import Reference, project_to_pixels, reference_dir, save_reference
+
+
+@dataclass
+class Args:
+    family: str = "all"  #: button | block | door | all
+    variation: int = 0  #: train-split variation of the reference object
+    seed: int = 0  #: reset seed (the object's pose)
+    hide_robot: bool = False  #: hide the robot's visuals in the reference image
+    interactive: bool = False
+    out: Path | None = None  #: default assets/<family>/
+
+
+def render_reference(family: str, variation: int, seed: int, hide_robot: bool):
+    fam = FAMILIES[family]
+    env = gym.make(fam.env_id, obs_mode="state", split="train", variation=variation, **fam.env_kwargs)
+    try:
+        env.reset(seed=seed)
+        u = env.unwrapped
+        if hide_robot:
+            set_robot_visible(u, False)
+        cam = render_camera(u, "base_camera")
+        return {
+            "rgb": cam["rgb"][0].numpy().astype(np.uint8),
+            "depth": cam["depth"][0].numpy(),
+            "mask": cam["mask"][0].numpy(),
+            "K": cam["K"][0].numpy(),
+            "E": cam["E"][0].numpy(),
+            "keypoints": u.semantic_keypoints()[0].numpy(),
+            "names": list(u.keypoint_names),
+            "object_axes": u.object_axes()[0].numpy(),
+            "env_id": fam.env_id,
+            "env_kwargs": fam.env_kwargs,
+        }
+    finally:
+        env.close()
+
+
+def nearest_surface_pixels(r: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Per semantic point, the object pixel (valid depth) whose world point is nearest to it,
+    and that distance (m): for a visible point its own pixel, for a hidden one (inside a bar,
+    behind the lever) the nearest visible object surface."""
+    from tac_maniskill.keypoints.geometry import backproject, camera_to_world, pixel_centres
+
+    depth = torch.as_tensor(r["depth"])
+    ok = torch.as_tensor(r["mask"]) & (depth > 0) & (depth < 5.0)
+    rows, cols = torch.nonzero(ok, as_tuple=True)
+    if len(rows) == 0:
+        raise SystemExit("the reference view shows no object pixels")
+    pix = torch.stack([cols, rows], 1)
+    world = camera_to_world(backproject(pixel_centres(pix), depth[rows, cols], r["K"]), r["E"])
+    d = torch.cdist(torch.as_tensor(r["keypoints"], dtype=torch.float32), world)
+    gap, idx = d.min(1)
+    return pix[idx].numpy().astype(np.int64), gap.numpy()
+
+
+def click_pixels(image: np.ndarray, names: list[str]) -> np.ndarray:
+    import matplotlib.pyplot as plt
+
+    clicks: list[tuple[int, int]] = []
+    fig, ax = plt.subplots(figsize=(7, 7))
+    ax.imshow(image)
+    marks = []
+
+    def title():
+        nxt = names[len(clicks)] if len(clicks) < len(names) else "done: close the window"
+        ax.set_title(f"click: {nxt}   ({len(clicks)}/{len(names)}; right click undoes)")
+        fig.canvas.draw_idle()
+
+    def on_click(ev):
+        if ev.inaxes is not ax:
+            return
+        if ev.button == 3 and clicks:
+            clicks.pop()
+            marks.pop().remove()
+        elif ev.button == 1 and len(clicks) < len(names) and ev.xdata is not None:
+            u, v = int(np.floor(ev.xdata + 0.5)), int(np.floor(ev.ydata + 0.5))  # imshow pixel centres are integers
+            clicks.append((u, v))
+            marks.append(ax.scatter([u], [v], c="yellow", s=30, marker="+"))
+        title()
+
+    def on_key(ev):
+        if ev.key == "backspace" and clicks:
+            clicks.pop()
+            marks.pop().remove()
+            title()
+
+    fig.canvas.mpl_connect("button_press_event", on_click)
+    fig.canvas.mpl_connect("key_press_event", on_key)
+    title()
+    plt.show()
+    if len(clicks) != len(names):
+        raise SystemExit(f"{len(clicks)} of {len(names)} keypoints clicked; nothing saved")
+    return np.asarray(clicks, dtype=np.int64)
+
+
+def annotate(family: str, args: Args) -> Path:
+    r = render_reference(family, args.variation, args.seed, args.hide_robot)
+    pix, z, in_image, visible = project_to_pixels(r["keypoints"], r["K"], r["E"], r["depth"])
+    provenance = {
+        "env_id": r["env_id"], "env_kwargs": r["env_kwargs"], "split": "train", "variation": args.variation, "reset_seed": args.seed,
+        "camera": "base_camera", "robot_hidden": args.hide_robot,
+    }
+    extra = []
+    if args.interactive:
+        pixels = click_pixels(r["rgb"], r["names"])
+        annotation = {"mode": "interactive", **provenance}
+        extra = [{"source": "clicked"} for _ in r["names"]]
+    else:
+        if not in_image.all():
+            out = [n for n, ok in zip(r["names"], in_image) if not ok]
+            raise SystemExit(f"{family}: semantic points {out} project outside the reference image; pick another --variation/--seed")
+        pixels, gaps = nearest_surface_pixels(r)
+        annotation = {"mode": "projected",
+                      "how": "each generator semantic point (env.semantic_keypoints()) -> the object pixel whose back-projected surface point "
+                             "is nearest to it (its straight projection when that pixel shows the point itself)",
+                      **provenance,
+                      "command": f"python baselines/annotate_reference.py --family {family} --variation {args.variation} --seed {args.seed}"
+                                 + (" --hide-robot" if args.hide_robot else "")}
+        for k in range(len(r["names"])):
+            seen = float(r["depth"][pix[k, 1], pix[k, 0]])
+            extra.append({"source": "projected", "world": [round(float(x), 5) for x in r["keypoints"][k]],
+                          "projection_pixel": [int(pix[k, 0]), int(pix[k, 1])], "projection_visible": bool(visible[k]),
+                          "projection_depth_gap_m": round(float(z[k] - seen), 4), "surface_gap_m": round(float(gaps[k]), 4)})
+    ref = Reference(family, r["rgb"], r["names"], pixels, annotation, {"K": r["K"].round(5).tolist(), "E": r["E"].round(6).tolist()},
+                    r["object_axes"], extra)
+    path = save_reference(ref, args.out or reference_dir(family))
+    print(f"{family}: {path}  pixels {pixels.tolist()}  surface gaps (m) {[e.get('surface_gap_m') for e in extra]}")
+    return path
+
+
+def main(args: Args) -> None:
+    torch.set_num_threads(1)
+    families = list(FAMILIES) if args.family == "all" else [args.family]
+    for family in families:
+        annotate(family, args)
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,292 @@
+"""Keypoint provider from dense descriptors (paper V-A): the TAC wrapper's ``keypoints=``.
+
+For each reference pixel p_r of the family's reference image, the keypoint in a new image is
+``p = argmin_p ‖φ(p_r) − φ(p)‖`` over the image's pixels (by default only the object's pixels,
+from the segmentation, with a valid depth), lifted to a world point with that pixel's depth and
+the camera intrinsics / extrinsics. The descriptor distance at the match is returned as the
+confidence (smaller is better).
+
+    from tac_maniskill.keypoints import DescriptorKeypoints
+    provider = DescriptorKeypoints()                       # family, checkpoint, reference from the env
+    env = TACWrapper(gym.make("TAC-DoorOpen-v1"), keypoints=provider)   # or: points = provider(env.unwrapped, obs)
+
+It follows ``tac_maniskill.keypoints_provider``: ``provider(env, obs) -> (num_envs, K, 3)`` in the
+env's ``keypoint_names`` order, ``refresh = "reset"`` (one image per episode), and
+``object_axes(env, obs)`` (ground truth by default; ``axes="estimate"`` estimates them from the
+segmented point cloud, see ``tac_maniskill.keypoints.axes``). It reads the camera from ``obs``
+when that is a raw ManiSkill observation holding the camera's RGB, depth, segmentation and
+parameters, and renders the camera itself otherwise (e.g. ``obs_mode="state"``).
+
+Bad input is an error, never a silent wrong keypoint: a checkpoint of another family or shape
+(``DescriptorCheckpointError``), a reference with out-of-image pixels or other names than the
+env's (``ReferenceError``); an image without object pixels (or without valid depth at the match)
+gives ``KeypointNotFoundError`` (``on_invalid="raise"``, the default) or NaN points flagged in
+``last.valid`` (``on_invalid="nan"``).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tac_maniskill.keypoints.capture import FAMILIES, family_of_env, object_link_ids, object_mask, render_camera
+from tac_maniskill.keypoints.descriptor_net import DescriptorNet, load_checkpoint
+from tac_maniskill.keypoints.geometry import DEFAULT_MAX_DEPTH, depth_to_metres, lift_pixels
+from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference
+
+__all__ = ["KeypointNotFoundError", "KeypointResult", "DescriptorKeypoints", "default_checkpoint"]
+
+
+class KeypointNotFoundError(RuntimeError):
+    """No trustworthy keypoint in an image (no object pixels, no valid depth at the match)."""
+
+
+@dataclass
+class KeypointResult:
+    points: torch.Tensor  #: (B, K, 3) world, m (NaN where not valid)
+    pixels: torch.Tensor  #: (B, K, 2) long [u, v] (-1 where not valid)
+    distance: torch.Tensor  #: (B, K) descriptor distance at the match (inf where not valid)
+    valid: torch.Tensor  #: (B, K) bool
+    reason: list[str] = field(default_factory=list)  #: per env: "" or why it is not valid
+    timing_ms: dict[str, float] = field(default_factory=dict)  #: render / network / match
+
+
+def default_checkpoint(family: str) -> Path:
+    from tac_maniskill.assets.variations import assets_dir
+
+    return assets_dir() / "descriptors" / f"{family}.pt"
+
+
+class DescriptorKeypoints:
+    """Dense-descriptor keypoint provider (see the module docstring).
+
+    Args:
+        family: "button" | "block" | "door"; None: from the env at the first call.
+        checkpoint: descriptor model; default ``assets/descriptors/<family>.pt``.
+        reference: a ``Reference``, a folder or a JSON path; default ``assets/<family>/``.
+        camera: the env camera to read / render.
+        use_mask: restrict the argmin to the object's pixels (segmentation of ``mask_links``,
+            default all the object's links).
+        topk: 1 = the argmin (paper); k > 1 averages the 3D points of the k best pixels,
+            weighted by exp(−distance / temperature).
+        max_distance: matches with a larger descriptor distance are flagged not valid (None: off).
+        on_invalid: "raise" (``KeypointNotFoundError``) or "nan" (NaN points, see ``last``).
+        axes: "state" (the env's object axes) or "estimate" (from the segmented point cloud).
+    """
+
+    refresh = "reset"
+
+    def __init__(
+        self,
+        family: str | None = None,
+        checkpoint: str | Path | None = None,
+        reference: Reference | str | Path | None = None,
+        camera: str = "base_camera",
+        use_mask: bool = True,
+        mask_links: tuple[str, ...] | None = None,
+        topk: int = 1,
+        temperature: float = 0.05,
+        max_distance: float | None = None,
+        on_invalid: str = "raise",
+        axes: str = "state",
+        axes_method: str = "gravity_minrect",
+        threads: int | None = None,
+    ):
+        if family is not None and family not in FAMILIES:
+            raise ValueError(f"unknown family {family!r}; allowed {sorted(FAMILIES)}")
+        if on_invalid not in ("raise", "nan"):
+            raise ValueError(f"on_invalid must be 'raise' or 'nan', got {on_invalid!r}")
+        if axes not in ("state", "estimate"):
+            raise ValueError(f"axes must be 'state' or 'estimate', got {axes!r}")
+        if topk < 1:
+            raise ValueError(f"topk must be >= 1, got {topk}")
+        self.family = family
+        self.checkpoint = checkpoint
+        self.camera = camera
+        self.use_mask = use_mask
+        self.mask_links = mask_links
+        self.topk = int(topk)
+        self.temperature = float(temperature)
+        self.max_distance = max_distance
+        self.on_invalid = on_invalid
+        self.axes = axes
+        self.axes_method = axes_method
+        self.threads = threads
+        self._reference_arg = reference
+        self.net: DescriptorNet | None = None
+        self.reference: Reference | None = None
+        self.reference_descriptors: torch.Tensor | None = None
+        self.last: KeypointResult | None = None
+        self.last_images: dict[str, torch.Tensor] | None = None
+        if family is not None:
+            self._load(family)
+
+    # ------------------------------------------------------------------ loading
+    def _load(self, family: str) -> None:
+        ckpt = Path(self.checkpoint) if self.checkpoint is not None else default_checkpoint(family)
+        self.net, self.checkpoint_info = load_checkpoint(ckpt, family=family)
+        ref = self._reference_arg
+        if ref is None:
+            ref = load_reference(family)
+        elif not isinstance(ref, Reference):
+            ref = load_reference(Path(ref), family=family)
+        if ref.family != family:
+            raise ReferenceError(f"the reference annotates the {ref.family!r} family, not {family!r}")
+        self.reference = ref
+        self.family = family
+        with torch.inference_mode():
+            desc = self.net(torch.from_numpy(ref.image)[None])[0]
+        px = torch.as_tensor(ref.pixels, dtype=torch.long)
+        self.reference_descriptors = desc[:, px[:, 1], px[:, 0]].T.contiguous()  # (K, D)
+        self.reference_descriptor_image = desc
+
+    def _ensure_loaded(self, env) -> None:
+        fam = family_of_env(env)
+        if self.net is None:
+            self._load(fam)
+        elif fam != self.family:
+            raise ValueError(f"this provider is for the {self.family!r} family but the env is a {fam!r} task")
+        names = list(env.keypoint_names)
+        if names != list(self.reference.names):
+            raise ReferenceError(f"the reference names {self.reference.names} are not the env's keypoint_names {names} (same order needed)")
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.reference.names) if self.reference is not None else []
+
+    # ------------------------------------------------------------------ camera input
+    def _camera_from_obs(self, env, obs) -> dict[str, torch.Tensor] | None:
+        if not isinstance(obs, dict):
+            return None
+        data = obs.get("sensor_data", {}).get(self.camera) if isinstance(obs.get("sensor_data"), dict) else None
+        params = obs.get("sensor_param", {}).get(self.camera) if isinstance(obs.get("sensor_param"), dict) else None
+        if not data or not params or "rgb" not in data or "depth" not in data:
+            return None
+        if self.use_mask and "segmentation" not in data:
+            return None
+        out = {
+            "rgb": data["rgb"][..., :3],
+            "depth": depth_to_metres(data["depth"]),
+            "K": params["intrinsic_cv"].float(),
+            "E": params["extrinsic_cv"].float(),
+        }
+        if "segmentation" in data:
+            seg = data["segmentation"][..., 0].long() if data["segmentation"].dim() == 4 else data["segmentation"].long()
+            out["segmentation"] = seg
+            out["mask"] = object_mask(seg, object_link_ids(env, self.mask_links))
+        return out
+
+    def images(self, env, obs=None) -> tuple[dict[str, torch.Tensor], float]:
+        """The camera's images for ``env`` (from ``obs`` or rendered) and the render time (ms)."""
+        t = time.perf_counter()
+        cam = self._camera_from_obs(env, obs)
+        if cam is None:
+            cam = render_camera(env, self.camera, links=self.mask_links)
+            return cam, (time.perf_counter() - t) * 1000
+        return cam, 0.0
+
+    # ------------------------------------------------------------------ inference
+    @torch.inference_mode()
+    def find(self, rgb: torch.Tensor, depth: torch.Tensor, K: torch.Tensor, E: torch.Tensor, mask: torch.Tensor | None = None) -> KeypointResult:
+        """Keypoints in images: ``rgb`` (B, H, W, 3) uint8, ``depth`` (B, H, W) m, ``K``
+        (B, 3, 3), ``E`` (B, 3, 4), ``mask`` (B, H, W) bool or None (all pixels)."""
+        if self.net is None:
+            raise RuntimeError("no model loaded: pass family= or call the provider with an env first")
+        prev_threads = None
+        if self.threads is not None:
+            prev_threads = torch.get_num_threads()
+            torch.set_num_threads(self.threads)
+        try:
+            return self._find(rgb, depth, K, E, mask)
+        finally:
+            if prev_threads is not None:
+                torch.set_num_threads(prev_threads)
+
+    def _find(self, rgb, depth, K, E, mask) -> KeypointResult:
+        if rgb.dim() == 3:
+            rgb, depth, K, E = rgb[None], depth[None], K[None], E[None]
+            mask = None if mask is None else mask[None]
+        b, h, w = depth.shape
+        if rgb.shape[:3] != (b, h, w) or rgb.shape[-1] != 3:
+            raise ValueError(f"rgb {tuple(rgb.shape)} does not match depth {tuple(depth.shape)}")
+        t0 = time.perf_counter()
+        desc = self.net(rgb.cpu())  # (B, D, H, W)
+        t1 = time.perf_counter()
+        ref = self.reference_descriptors
+        n_k = len(ref)
+        points = torch.full((b, n_k, 3), float("nan"))
+        pixels = torch.full((b, n_k, 2), -1, dtype=torch.long)
+        dist = torch.full((b, n_k), float("inf"))
+        valid = torch.zeros(b, n_k, dtype=torch.bool)
+        reasons = []
+        for i in range(b):
+            d_i = depth[i].cpu().float()
+            cand = (d_i > 0) & (d_i < DEFAULT_MAX_DEPTH) & torch.isfinite(d_i)
+            if mask is not None:
+                cand &= mask[i].cpu().bool()
+            rows, cols = torch.nonzero(cand, as_tuple=True)
+            if len(rows) == 0:
+                reasons.append("no object pixels with valid depth in the image" if mask is not None else "no valid depth in the image")
+                continue
+            cd = desc[i][:, rows, cols].T  # (N, D)
+            dd = torch.cdist(ref, cd)  # (K, N)
+            k = min(self.topk, len(rows))
+            best_d, best_i = dd.topk(k, dim=1, largest=False)
+            pix = torch.stack([cols[best_i[:, 0]], rows[best_i[:, 0]]], dim=1)
+            if k == 1:
+                pts = lift_pixels(pix, d_i, K[i].cpu(), E[i].cpu())
+            else:
+                allpix = torch.stack([cols[best_i], rows[best_i]], dim=-1).reshape(-1, 2)
+                allpts = lift_pixels(allpix, d_i, K[i].cpu(), E[i].cpu()).reshape(n_k, k, 3)
+                wts = torch.softmax(-(best_d - best_d[:, :1]) / self.temperature, dim=1)
+                pts = (allpts * wts[..., None]).sum(1)
+            ok = torch.isfinite(pts).all(1)
+            if self.max_distance is not None:
+                ok &= best_d[:, 0] <= self.max_distance
+            points[i], pixels[i], dist[i], valid[i] = pts, pix, best_d[:, 0], ok
+            if not ok.all():
+                bad = [self.names[j] if self.names else str(j) for j in torch.nonzero(~ok).flatten().tolist()]
+                reasons.append(f"no confident match for {bad}" + (f" (max_distance {self.max_distance})" if self.max_distance is not None else ""))
+            else:
+                reasons.append("")
+        points = torch.where(valid[..., None], points, torch.full_like(points, float("nan")))
+        t2 = time.perf_counter()
+        self.last_descriptors = desc
+        return KeypointResult(points, pixels, dist, valid, reasons, {"network": (t1 - t0) * 1000 / b, "match": (t2 - t1) * 1000 / b})
+
+    def __call__(self, env: Any, obs: Any = None) -> torch.Tensor:
+        """(num_envs, K, 3) world keypoints (m) in ``env.keypoint_names`` order."""
+        env = getattr(env, "unwrapped", env)
+        self._ensure_loaded(env)
+        cam, render_ms = self.images(env, obs)
+        res = self.find(cam["rgb"], cam["depth"], cam["K"], cam["E"], cam.get("mask") if self.use_mask else None)
+        res.timing_ms["render"] = render_ms
+        self.last, self.last_images = res, cam
+        if not res.valid.all() and self.on_invalid == "raise":
+            msg = "; ".join(f"env {i}: {r}" for i, r in enumerate(res.reason) if r)
+            raise KeypointNotFoundError(f"descriptor keypoints ({self.family}) not found: {msg}")
+        dev = getattr(env, "device", torch.device("cpu"))
+        return res.points.to(dev)
+
+    # ------------------------------------------------------------------ axes
+    def object_axes(self, env: Any, obs: Any = None) -> torch.Tensor:
+        """Candidate object axes (num_envs, 3, 3), columns in the world frame: the env's state
+        (``axes="state"``) or estimated from the segmented point cloud (``axes="estimate"``)."""
+        env = getattr(env, "unwrapped", env)
+        if self.axes == "state":
+            return env.object_axes()
+        from tac_maniskill.keypoints.axes import estimate_axes_from_camera
+
+        self._ensure_loaded(env)
+        cam = self.images(env, obs)[0]
+        ref_axes = None if self.reference.object_axes is None else torch.as_tensor(self.reference.object_axes, dtype=torch.float32)
+        out = estimate_axes_from_camera(cam, method=self.axes_method, reference_axes=ref_axes)
+        return out.to(getattr(env, "device", torch.device("cpu")))
+
+    def __repr__(self) -> str:
+        return f"DescriptorKeypoints(family={self.family!r}, topk={self.topk}, use_mask={self.use_mask}, axes={self.axes!r})"

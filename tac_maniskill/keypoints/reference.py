@@ -1,0 +1,177 @@
+"""Reference images and their annotated reference pixels, stored as data.
+
+One reference per family under ``assets/<family>/``: ``reference.png`` (the RGB image) and
+``reference_pixels.json``::
+
+    {"format": "tac_maniskill.reference_pixels.v1",
+     "family": "door",
+     "image": "reference.png", "image_size": [W, H],
+     "pixel_convention": "...",
+     "keypoints": [{"name": "handle_root", "pixel": [u, v], ...}, ...],   # in the env's keypoint_names order
+     "annotation": {"mode": "projected" | "interactive", ...provenance...},
+     "camera": {"K": 3x3, "E": 3x4},          # of the reference view (optional)
+     "object_axes": 3x3}                      # world-frame object axes of the reference object (optional)
+
+A pixel is ``[u, v]`` = [column, row] (integer index; its centre is at (u + 0.5, v + 0.5) in
+the intrinsics' coordinates). ``load_reference`` validates everything (format, family, pixels
+inside the image, unique names) and raises ``ReferenceError`` on any problem.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from tac_maniskill.keypoints.geometry import project, world_to_camera
+
+__all__ = [
+    "REFERENCE_FORMAT",
+    "PIXEL_CONVENTION",
+    "ReferenceError",
+    "Reference",
+    "reference_dir",
+    "load_reference",
+    "save_reference",
+    "project_to_pixels",
+]
+
+REFERENCE_FORMAT = "tac_maniskill.reference_pixels.v1"
+PIXEL_CONVENTION = "[u, v] = [column, row] integer pixel index; centre at (u + 0.5, v + 0.5) in intrinsic_cv coordinates"
+
+
+class ReferenceError(ValueError):
+    """A reference annotation that cannot be used as it is."""
+
+
+@dataclass
+class Reference:
+    family: str
+    image: np.ndarray  #: (H, W, 3) uint8
+    names: list[str]
+    pixels: np.ndarray  #: (K, 2) int, [u, v]
+    annotation: dict[str, Any] = field(default_factory=dict)
+    camera: dict[str, Any] | None = None
+    object_axes: np.ndarray | None = None  #: (3, 3) columns, world
+    extra: dict[str, Any] = field(default_factory=dict)  #: per-keypoint extra fields (list of dicts)
+
+    def __post_init__(self):
+        self.pixels = np.asarray(self.pixels)
+        validate(self)
+
+
+def validate(ref: Reference, source: str = "reference") -> None:
+    img = np.asarray(ref.image)
+    if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+        raise ReferenceError(f"{source}: the reference image must be (H, W, 3) uint8, got {img.shape} {img.dtype}")
+    h, w = img.shape[:2]
+    px = ref.pixels
+    if px.ndim != 2 or px.shape[1] != 2 or len(px) != len(ref.names) or len(px) == 0:
+        raise ReferenceError(f"{source}: need one [u, v] pixel per name ({len(ref.names)} names), got pixels of shape {px.shape}")
+    if not np.issubdtype(px.dtype, np.integer):
+        if not np.all(np.isfinite(px)) or not np.allclose(px, np.round(px)):
+            raise ReferenceError(f"{source}: pixels must be integer [u, v] indices, got {px.tolist()}")
+        ref.pixels = px = np.round(px).astype(np.int64)
+    bad = [(n, p.tolist()) for n, p in zip(ref.names, px) if not (0 <= p[0] < w and 0 <= p[1] < h)]
+    if bad:
+        raise ReferenceError(f"{source}: reference pixels outside the {w}x{h} image: {bad}")
+    if len(set(ref.names)) != len(ref.names):
+        raise ReferenceError(f"{source}: duplicate keypoint names {ref.names}")
+
+
+def reference_dir(family: str) -> Path:
+    from tac_maniskill.assets.variations import assets_dir
+
+    return assets_dir() / family
+
+
+def load_reference(family_or_folder: str | Path, family: str | None = None) -> Reference:
+    """Load ``<folder>/reference_pixels.json`` (+ its image); a bare family name means
+    ``assets/<family>/``. With ``family``, the file must be annotated for that family."""
+    folder = Path(family_or_folder)
+    if not folder.exists() and isinstance(family_or_folder, str) and "/" not in family_or_folder:
+        folder = reference_dir(family_or_folder)
+        family = family or family_or_folder
+    path = folder / "reference_pixels.json" if folder.is_dir() else folder
+    if not path.is_file():
+        raise FileNotFoundError(f"no reference annotation at {path}; run baselines/annotate_reference.py")
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ReferenceError(f"{path} is not valid JSON: {exc}") from exc
+    if doc.get("format") != REFERENCE_FORMAT:
+        raise ReferenceError(f"{path}: format {doc.get('format')!r}, expected {REFERENCE_FORMAT!r}")
+    if family is not None and doc.get("family") != family:
+        raise ReferenceError(f"{path} annotates the {doc.get('family')!r} family, not {family!r}")
+    import imageio.v2 as imageio
+
+    img_path = path.parent / doc.get("image", "reference.png")
+    if not img_path.is_file():
+        raise FileNotFoundError(f"{path}: its image {img_path} is missing")
+    img = np.asarray(imageio.imread(img_path))
+    if img.ndim == 3 and img.shape[2] == 4:
+        img = img[..., :3]
+    size = doc.get("image_size")
+    if size is not None and [img.shape[1], img.shape[0]] != list(size):
+        raise ReferenceError(f"{path}: image_size {size} but {img_path.name} is {img.shape[1]}x{img.shape[0]}")
+    kps = doc.get("keypoints")
+    if not isinstance(kps, list) or not all(isinstance(k, dict) and "name" in k and "pixel" in k for k in kps):
+        raise ReferenceError(f"{path}: 'keypoints' must be a list of {{'name', 'pixel'}} entries")
+    try:
+        pixels = np.asarray([k["pixel"] for k in kps], dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ReferenceError(f"{path}: unreadable pixels: {exc}") from exc
+    ref = Reference.__new__(Reference)
+    ref.family, ref.image, ref.names, ref.pixels = doc.get("family"), img.astype(np.uint8), [k["name"] for k in kps], pixels
+    ref.annotation, ref.camera = doc.get("annotation", {}), doc.get("camera")
+    ref.object_axes = np.asarray(doc["object_axes"], dtype=np.float64) if doc.get("object_axes") is not None else None
+    ref.extra = [{k: v for k, v in kp.items() if k not in ("name", "pixel")} for kp in kps]
+    validate(ref, str(path))
+    return ref
+
+
+def save_reference(ref: Reference, folder: Path) -> Path:
+    import imageio.v2 as imageio
+
+    validate(ref)
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    imageio.imwrite(folder / "reference.png", ref.image)
+    extra = ref.extra if isinstance(ref.extra, list) else [{} for _ in ref.names]
+    doc = {
+        "format": REFERENCE_FORMAT,
+        "family": ref.family,
+        "image": "reference.png",
+        "image_size": [int(ref.image.shape[1]), int(ref.image.shape[0])],
+        "pixel_convention": PIXEL_CONVENTION,
+        "keypoints": [{"name": n, "pixel": [int(p[0]), int(p[1])], **e} for n, p, e in zip(ref.names, ref.pixels, extra)],
+        "annotation": ref.annotation,
+        "camera": ref.camera,
+        "object_axes": None if ref.object_axes is None else np.asarray(ref.object_axes).round(6).tolist(),
+    }
+    path = folder / "reference_pixels.json"
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+    return path
+
+
+def project_to_pixels(points, K, E, depth=None, tolerance: float = 0.01):
+    """World points (K, 3) -> (pixels (K, 2) int [u, v], camera depth z (K,), in_image (K,),
+    visible (K,): the rendered ``depth`` (H, W) m at the pixel agrees with z within
+    ``tolerance``; equal to in_image without ``depth``)."""
+    cam = world_to_camera(torch.as_tensor(np.asarray(points), dtype=torch.float32), torch.as_tensor(np.asarray(E), dtype=torch.float32))
+    uv, z = project(cam, torch.as_tensor(np.asarray(K), dtype=torch.float32))
+    pix = torch.floor(uv).long().numpy()
+    z = z.numpy()
+    if depth is None:
+        in_image = z > 0
+        return pix, z, in_image, in_image
+    h, w = np.asarray(depth).shape
+    in_image = (z > 0) & (pix[:, 0] >= 0) & (pix[:, 0] < w) & (pix[:, 1] >= 0) & (pix[:, 1] < h)
+    d = np.asarray(depth)
+    seen = np.where(in_image, d[pix[:, 1].clip(0, h - 1), pix[:, 0].clip(0, w - 1)], np.nan)
+    visible = in_image & (np.abs(seen - z) <= tolerance)
+    return pix, z, in_image, visible
