@@ -85,7 +85,7 @@ def nearest_surface_pixels(r: dict) -> tuple[np.ndarray, np.ndarray]:
     world = camera_to_world(backproject(pixel_centres(pix), depth[rows, cols], r["K"]), r["E"])
     d = torch.cdist(torch.as_tensor(r["keypoints"], dtype=torch.float32), world)
     gap, idx = d.min(1)
-    return pix[idx].numpy().astype(np.int64), gap.numpy()
+    return pix[idx].numpy().astype(np.int64), gap.numpy(), world[idx].numpy()
 
 
 def click_pixels(image: np.ndarray, names: list[str]) -> np.ndarray:
@@ -144,7 +144,8 @@ def annotate(family: str, args: Args) -> Path:
         if not in_image.all():
             out = [n for n, ok in zip(r["names"], in_image) if not ok]
             raise SystemExit(f"{family}: semantic points {out} project outside the reference image; pick another --variation/--seed")
-        pixels, gaps = nearest_surface_pixels(r)
+        pixels, gaps, surface = nearest_surface_pixels(r)
+        offsets = (r["keypoints"] - surface) @ r["object_axes"]  # world offset -> object frame: R^T (x_sem - x_surf)
         annotation = {"mode": "projected",
                       "how": "each generator semantic point (env.semantic_keypoints()) -> the object pixel whose back-projected surface point "
                              "is nearest to it (its straight projection when that pixel shows the point itself)",
@@ -155,7 +156,8 @@ def annotate(family: str, args: Args) -> Path:
             seen = float(r["depth"][pix[k, 1], pix[k, 0]])
             extra.append({"source": "projected", "world": [round(float(x), 5) for x in r["keypoints"][k]],
                           "projection_pixel": [int(pix[k, 0]), int(pix[k, 1])], "projection_visible": bool(visible[k]),
-                          "projection_depth_gap_m": round(float(z[k] - seen), 4), "surface_gap_m": round(float(gaps[k]), 4)})
+                          "projection_depth_gap_m": round(float(z[k] - seen), 4), "surface_gap_m": round(float(gaps[k]), 4),
+                          "surface_offset_object": [round(float(x), 5) for x in offsets[k]]})
     ref = Reference(family, r["rgb"], r["names"], pixels, annotation, {"K": r["K"].round(5).tolist(), "E": r["E"].round(6).tolist()},
                     r["object_axes"], extra)
     path = save_reference(ref, args.out or reference_dir(family))

@@ -61,7 +61,9 @@ class Args:
     checkpoint_dir: Path | None = None  #: default assets/descriptors
     reference_root: Path | None = None  #: default assets (reference in <root>/<family>/)
     topk: int = 1
-    use_mask: bool = True
+    mask: str = "object"  #: where the argmin may land: object | keypoint_link | none
+    surface_offset: bool = False  #: add the reference's surface-to-semantic-point offsets (object frame)
+    axes: str = "state"  #: object axes the provider uses (for surface offsets): state | estimate
     threads: int = 1
     figures: bool = True
     figure_dir: Path = Path("results/keypoints")
@@ -96,7 +98,8 @@ def bench_group(label: str, args: Args):
     env_id = label.split("/")[0]
     ckpt = (args.checkpoint_dir / f"{family}.pt") if args.checkpoint_dir else None
     ref = (args.reference_root / family) if args.reference_root else None
-    provider = DescriptorKeypoints(family, checkpoint=ckpt, reference=ref, topk=args.topk, use_mask=args.use_mask, on_invalid="nan")
+    provider = DescriptorKeypoints(family, checkpoint=ckpt, reference=ref, topk=args.topk, mask=args.mask, on_invalid="nan",
+                                   surface_offset=args.surface_offset, axes=args.axes)
     names = provider.names
     errs, oracle, ms, render_ms, invalid = [], [], [], [], 0
     axes_err = {m: [] for m in AXES_METHODS}

@@ -17,12 +17,15 @@ Runs in the background and survives interruption::
 * the finished model is exported to ``--export`` (default ``assets/descriptors/<family>.pt``,
   fp16 weights) with its training provenance.
 
-Defaults (chosen to train in ~20 minutes on one CPU thread at 128x128): D = 3 (reference),
-width 16, margin 0.5 (reference), 4 image pairs per iteration, 1000 matches and as many masked
-and background non-matches per pair, Adam lr 1e-3 with cosine decay to 1e-5 over
-``--iterations`` (the reference uses 1e-4 for ~3500 iterations on a GPU; at that rate our
-budget of iterations does not converge), weight decay 1e-4. ``--max-minutes`` stops (and
-exports) early when the wall-clock budget is spent.
+Defaults (chosen to train in ~15-25 minutes on one CPU thread at 128x128): 3000 iterations of
+4 image pairs, 1000 matches per pair with one masked, one background and one *local*
+non-match each (local: 4-16 px from the true match), margin 0.5 (reference), width 16, Adam lr
+1e-3 with cosine decay to 1e-5 (the reference uses 1e-4 for ~3500 iterations on a GPU; at that
+rate this budget does not converge), weight decay 1e-4, and D = 8. The reference uses D = 3
+(``--descriptor-dim 3 --local-per-match 0`` gives that setting): on the button family, D = 3
+without local non-matches reached 60% of training-view keypoints within 2 cm after 3000
+iterations, D = 8 with them 84% after 1000. ``--max-minutes`` stops (and exports) early when
+the wall-clock budget is spent.
 """
 
 from __future__ import annotations
@@ -51,15 +54,18 @@ class Args:
     data: Path | None = None  #: default data/multiview/<family>
     run_dir: Path | None = None  #: default runs/descriptors/<family>
     export: Path | None = None  #: default assets/descriptors/<family>.pt
-    iterations: int = 4000
+    iterations: int = 3000
     pairs_per_iteration: int = 4
-    descriptor_dim: int = 3
+    descriptor_dim: int = 8
     width: int = 16
     margin: float = 0.5
     n_matches: int = 1000
     masked_per_match: int = 1
     background_per_match: int = 1
     nonmatch_min_pixels: float = 3.0
+    local_per_match: int = 1  #: local non-matches per match (ring of local_min..local_max px around the true match)
+    local_min: float = 4.0
+    local_max: float = 16.0
     lr: float = 1e-3
     min_lr: float = 1e-5
     weight_decay: float = 1e-4
@@ -84,6 +90,7 @@ class MultiViewData:
                 "mask": torch.from_numpy(d["mask"]),
                 "K": torch.from_numpy(d["K"]),
                 "E": torch.from_numpy(d["E"]),
+                "keypoints": torch.from_numpy(d["keypoints"]),
             })
         self.n_views = sum(len(s["rgb"]) for s in self.scenes)
 
@@ -98,7 +105,8 @@ def sample_batch(data: MultiViewData, args: Args, rng: np.random.Generator, gen:
     while len(samples) < args.pairs_per_iteration:
         s, a, b = data.pair(rng)
         ps = sample_pair_pixels(s["depth"][a], s["mask"][a], s["K"][a], s["E"][a], s["depth"][b], s["mask"][b], s["K"][b], s["E"][b],
-                                args.n_matches, args.masked_per_match, args.background_per_match, args.nonmatch_min_pixels, gen)
+                                args.n_matches, args.masked_per_match, args.background_per_match, args.nonmatch_min_pixels, gen,
+                                args.local_per_match, (args.local_min, args.local_max))
         if ps.n_matches < 50:
             continue  # views that barely overlap
         images += [s["rgb"][a], s["rgb"][b]]
@@ -107,7 +115,7 @@ def sample_batch(data: MultiViewData, args: Args, rng: np.random.Generator, gen:
 
 
 @torch.no_grad()
-def evaluate(net: DescriptorNet, data: MultiViewData, n_pairs: int = 24, n_points: int = 200, seed: int = 123) -> dict[str, float]:
+def evaluate(net: DescriptorNet, data: MultiViewData, reference=None, n_pairs: int = 24, n_points: int = 200, seed: int = 123) -> dict[str, float]:
     """Correspondence accuracy on fixed view pairs: for true matches a -> b, the argmin of the
     descriptor distance over b's object pixels; pixel error median and fraction within 3 / 6 px."""
     net.eval()
@@ -126,9 +134,34 @@ def evaluate(net: DescriptorNet, data: MultiViewData, n_pairs: int = 24, n_point
         best = torch.cdist(da, db).argmin(1)
         found = torch.stack([cols[best], rows[best]], 1)
         errs.append((found - ps.match_b).float().norm(dim=1))
-    net.train()
     e = torch.cat(errs)
-    return {"median_px": float(e.median()), "within_3px": float((e <= 3).float().mean()), "within_6px": float((e <= 6).float().mean())}
+    out = {"median_px": float(e.median()), "within_3px": float((e <= 3).float().mean()), "within_6px": float((e <= 6).float().mean())}
+    if reference is not None:
+        out.update(keypoint_eval(net, data, reference))
+    net.train()
+    return out
+
+
+@torch.no_grad()
+def keypoint_eval(net: DescriptorNet, data: MultiViewData, reference) -> dict[str, float]:
+    """Cross-object keypoint error on the training scenes' policy-camera views (view 0): the
+    family's reference pixels matched into each (argmin over the object mask), lifted with
+    depth, against the scene's semantic points."""
+    from tac_maniskill.keypoints.geometry import lift_pixels
+
+    desc_ref = net(torch.from_numpy(reference.image)[None])[0]
+    px = torch.as_tensor(reference.pixels, dtype=torch.long)
+    ref = desc_ref[:, px[:, 1], px[:, 0]].T
+    errs = []
+    for s in data.scenes:
+        d = net(s["rgb"][:1])[0]
+        m = s["mask"][0] & (s["depth"][0] > 0)
+        rows, cols = torch.nonzero(m, as_tuple=True)
+        best = torch.cdist(ref, d[:, rows, cols].T).argmin(1)
+        pts = lift_pixels(torch.stack([cols[best], rows[best]], 1), s["depth"][0], s["K"][0], s["E"][0])
+        errs.append((pts - s["keypoints"]).norm(dim=1))
+    e = torch.cat(errs) * 100
+    return {"kp_within_2cm": float((e <= 2).float().mean()), "kp_median_cm": float(e.median())}
 
 
 def main(args: Args) -> Path:
@@ -140,6 +173,12 @@ def main(args: Args) -> Path:
     state_path = run_dir / "train_state.pt"
 
     data = MultiViewData(data_dir)
+    try:
+        from tac_maniskill.keypoints.reference import load_reference
+
+        reference = load_reference(args.family)
+    except (FileNotFoundError, ValueError):
+        reference = None  # no reference annotated yet: correspondence metrics only
     torch.manual_seed(args.seed)
     net = DescriptorNet(args.descriptor_dim, args.width)
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, weight_decay=args.weight_decay)
@@ -208,7 +247,7 @@ def main(args: Args) -> Path:
             writer.add_scalar("lr", sched.get_last_lr()[0], it)
             bar.set_postfix(loss=f"{float(loss):.3f}", match=f"{np.mean([p['match'] for p in parts]):.3f}", **{k: f"{v:.2f}" for k, v in last_eval.items()})
         if it % args.eval_every == 0 or it == args.iterations:
-            last_eval = evaluate(net, data)
+            last_eval = evaluate(net, data, reference)
             for key, v in last_eval.items():
                 writer.add_scalar(f"eval/{key}", v, it)
             with torch.no_grad():
@@ -221,7 +260,7 @@ def main(args: Args) -> Path:
     bar.close()
     save_state()
     wall = time.time() - t_start
-    final_eval = evaluate(net, data)
+    final_eval = evaluate(net, data, reference)
     info = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}, "iterations": it, "train_wall_s": round(wall, 1),
             "n_views": data.n_views, "n_scenes": len(data.scenes), "eval": final_eval, "torch": torch.__version__,
             "command": f"python baselines/train_descriptors.py --family {args.family}"}

@@ -39,7 +39,9 @@ from tac_maniskill.keypoints.descriptor_net import DescriptorNet, load_checkpoin
 from tac_maniskill.keypoints.geometry import DEFAULT_MAX_DEPTH, depth_to_metres, lift_pixels
 from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference
 
-__all__ = ["KeypointNotFoundError", "KeypointResult", "DescriptorKeypoints", "default_checkpoint"]
+MASK_MODES = ("object", "keypoint_link", "none")
+
+__all__ = ["MASK_MODES", "KeypointNotFoundError", "KeypointResult", "DescriptorKeypoints", "default_checkpoint"]
 
 
 class KeypointNotFoundError(RuntimeError):
@@ -70,13 +72,20 @@ class DescriptorKeypoints:
         checkpoint: descriptor model; default ``assets/descriptors/<family>.pt``.
         reference: a ``Reference``, a folder or a JSON path; default ``assets/<family>/``.
         camera: the env camera to read / render.
-        use_mask: restrict the argmin to the object's pixels (segmentation of ``mask_links``,
-            default all the object's links).
+        mask: where the argmin may land: "object" (the object's pixels, i.e. the segmentation
+            of ``mask_links``, default all the object's links; the default), "keypoint_link"
+            (only the pixels of the link each keypoint belongs to, e.g. the door handle or the
+            button cap, from the generator's keypoint definition), or "none" (any pixel).
         topk: 1 = the argmin (paper); k > 1 averages the 3D points of the k best pixels,
             weighted by exp(−distance / temperature).
         max_distance: matches with a larger descriptor distance are flagged not valid (None: off).
         on_invalid: "raise" (``KeypointNotFoundError``) or "nan" (NaN points, see ``last``).
         axes: "state" (the env's object axes) or "estimate" (from the segmented point cloud).
+        surface_offset: add each reference keypoint's annotated offset from the surface point
+            at its pixel to the semantic point (``surface_offset_object`` in the reference JSON,
+            object frame), rotated by this provider's object axes. Off by default (the paper
+            lifts the pixel only); it helps points that lie inside or behind a part (the door
+            handle's axis and root).
     """
 
     refresh = "reset"
@@ -87,7 +96,7 @@ class DescriptorKeypoints:
         checkpoint: str | Path | None = None,
         reference: Reference | str | Path | None = None,
         camera: str = "base_camera",
-        use_mask: bool = True,
+        mask: str = "object",
         mask_links: tuple[str, ...] | None = None,
         topk: int = 1,
         temperature: float = 0.05,
@@ -95,6 +104,7 @@ class DescriptorKeypoints:
         on_invalid: str = "raise",
         axes: str = "state",
         axes_method: str = "gravity_minrect",
+        surface_offset: bool = False,
         threads: int | None = None,
     ):
         if family is not None and family not in FAMILIES:
@@ -108,7 +118,9 @@ class DescriptorKeypoints:
         self.family = family
         self.checkpoint = checkpoint
         self.camera = camera
-        self.use_mask = use_mask
+        if mask not in MASK_MODES:
+            raise ValueError(f"mask must be one of {MASK_MODES}, got {mask!r}")
+        self.mask = mask
         self.mask_links = mask_links
         self.topk = int(topk)
         self.temperature = float(temperature)
@@ -117,10 +129,12 @@ class DescriptorKeypoints:
         self.axes = axes
         self.axes_method = axes_method
         self.threads = threads
+        self.surface_offset = surface_offset
         self._reference_arg = reference
         self.net: DescriptorNet | None = None
         self.reference: Reference | None = None
         self.reference_descriptors: torch.Tensor | None = None
+        self.surface_offsets: torch.Tensor | None = None
         self.last: KeypointResult | None = None
         self.last_images: dict[str, torch.Tensor] | None = None
         if family is not None:
@@ -144,6 +158,10 @@ class DescriptorKeypoints:
         px = torch.as_tensor(ref.pixels, dtype=torch.long)
         self.reference_descriptors = desc[:, px[:, 1], px[:, 0]].T.contiguous()  # (K, D)
         self.reference_descriptor_image = desc
+        offsets = [e.get("surface_offset_object") if isinstance(e, dict) else None for e in (ref.extra or [])]
+        if self.surface_offset and (len(offsets) != len(ref.names) or any(o is None for o in offsets)):
+            raise ReferenceError("surface_offset=True needs a surface_offset_object for every reference keypoint (projected annotation)")
+        self.surface_offsets = torch.tensor(offsets, dtype=torch.float32) if self.surface_offset else None
 
     def _ensure_loaded(self, env) -> None:
         fam = family_of_env(env)
@@ -167,7 +185,7 @@ class DescriptorKeypoints:
         params = obs.get("sensor_param", {}).get(self.camera) if isinstance(obs.get("sensor_param"), dict) else None
         if not data or not params or "rgb" not in data or "depth" not in data:
             return None
-        if self.use_mask and "segmentation" not in data:
+        if self.mask != "none" and "segmentation" not in data:
             return None
         out = {
             "rgb": data["rgb"][..., :3],
@@ -194,7 +212,8 @@ class DescriptorKeypoints:
     @torch.inference_mode()
     def find(self, rgb: torch.Tensor, depth: torch.Tensor, K: torch.Tensor, E: torch.Tensor, mask: torch.Tensor | None = None) -> KeypointResult:
         """Keypoints in images: ``rgb`` (B, H, W, 3) uint8, ``depth`` (B, H, W) m, ``K``
-        (B, 3, 3), ``E`` (B, 3, 4), ``mask`` (B, H, W) bool or None (all pixels)."""
+        (B, 3, 3), ``E`` (B, 3, 4), ``mask`` (B, H, W) or per keypoint (B, K, H, W) bool, or
+        None (all pixels)."""
         if self.net is None:
             raise RuntimeError("no model loaded: pass family= or call the provider with an env first")
         prev_threads = None
@@ -227,14 +246,17 @@ class DescriptorKeypoints:
         for i in range(b):
             d_i = depth[i].cpu().float()
             cand = (d_i > 0) & (d_i < DEFAULT_MAX_DEPTH) & torch.isfinite(d_i)
-            if mask is not None:
-                cand &= mask[i].cpu().bool()
+            m_i = None if mask is None else mask[i].cpu().bool()
+            if m_i is not None:
+                cand &= m_i if m_i.dim() == 2 else m_i.any(0)
             rows, cols = torch.nonzero(cand, as_tuple=True)
             if len(rows) == 0:
                 reasons.append("no object pixels with valid depth in the image" if mask is not None else "no valid depth in the image")
                 continue
             cd = desc[i][:, rows, cols].T  # (N, D)
             dd = torch.cdist(ref, cd)  # (K, N)
+            if m_i is not None and m_i.dim() == 3:  # per-keypoint masks (K, H, W)
+                dd = dd.masked_fill(~m_i[:, rows, cols], float("inf"))
             k = min(self.topk, len(rows))
             best_d, best_i = dd.topk(k, dim=1, largest=False)
             pix = torch.stack([cols[best_i[:, 0]], rows[best_i[:, 0]]], dim=1)
@@ -243,15 +265,16 @@ class DescriptorKeypoints:
             else:
                 allpix = torch.stack([cols[best_i], rows[best_i]], dim=-1).reshape(-1, 2)
                 allpts = lift_pixels(allpix, d_i, K[i].cpu(), E[i].cpu()).reshape(n_k, k, 3)
-                wts = torch.softmax(-(best_d - best_d[:, :1]) / self.temperature, dim=1)
+                wts = torch.softmax(-(best_d - best_d[:, :1]) / self.temperature, dim=1).nan_to_num(0.0)
                 pts = (allpts * wts[..., None]).sum(1)
-            ok = torch.isfinite(pts).all(1)
+            ok = torch.isfinite(pts).all(1) & torch.isfinite(best_d[:, 0])
             if self.max_distance is not None:
                 ok &= best_d[:, 0] <= self.max_distance
-            points[i], pixels[i], dist[i], valid[i] = pts, pix, best_d[:, 0], ok
+            points[i], pixels[i], dist[i], valid[i] = pts, torch.where(ok[:, None], pix, torch.full_like(pix, -1)), best_d[:, 0], ok
             if not ok.all():
                 bad = [self.names[j] if self.names else str(j) for j in torch.nonzero(~ok).flatten().tolist()]
-                reasons.append(f"no confident match for {bad}" + (f" (max_distance {self.max_distance})" if self.max_distance is not None else ""))
+                reasons.append(f"no pixel (of its part, with depth) or no confident match for {bad}"
+                               + (f" (max_distance {self.max_distance})" if self.max_distance is not None else ""))
             else:
                 reasons.append("")
         points = torch.where(valid[..., None], points, torch.full_like(points, float("nan")))
@@ -259,14 +282,29 @@ class DescriptorKeypoints:
         self.last_descriptors = desc
         return KeypointResult(points, pixels, dist, valid, reasons, {"network": (t1 - t0) * 1000 / b, "match": (t2 - t1) * 1000 / b})
 
+    def _masks(self, env, cam) -> torch.Tensor | None:
+        if self.mask == "none":
+            return None
+        if self.mask == "object":
+            return cam["mask"]
+        link_of = {}
+        for link, (ks, _) in env._keypoint_groups.items():
+            for k in ks:
+                link_of[k] = link
+        seg = cam["segmentation"]
+        return torch.stack([object_mask(seg, object_link_ids(env, [link_of[k]])) for k in range(len(self.names))], dim=1)  # (B, K, H, W)
+
     def __call__(self, env: Any, obs: Any = None) -> torch.Tensor:
         """(num_envs, K, 3) world keypoints (m) in ``env.keypoint_names`` order."""
         env = getattr(env, "unwrapped", env)
         self._ensure_loaded(env)
         cam, render_ms = self.images(env, obs)
-        res = self.find(cam["rgb"], cam["depth"], cam["K"], cam["E"], cam.get("mask") if self.use_mask else None)
+        res = self.find(cam["rgb"], cam["depth"], cam["K"], cam["E"], self._masks(env, cam))
         res.timing_ms["render"] = render_ms
         self.last, self.last_images = res, cam
+        if self.surface_offsets is not None:
+            axes = self.object_axes(env, obs).cpu().float()  # (B, 3, 3) columns
+            res.points = res.points + torch.einsum("bij,kj->bki", axes, self.surface_offsets)
         if not res.valid.all() and self.on_invalid == "raise":
             msg = "; ".join(f"env {i}: {r}" for i, r in enumerate(res.reason) if r)
             raise KeypointNotFoundError(f"descriptor keypoints ({self.family}) not found: {msg}")
@@ -289,4 +327,4 @@ class DescriptorKeypoints:
         return out.to(getattr(env, "device", torch.device("cpu")))
 
     def __repr__(self) -> str:
-        return f"DescriptorKeypoints(family={self.family!r}, topk={self.topk}, use_mask={self.use_mask}, axes={self.axes!r})"
+        return f"DescriptorKeypoints(family={self.family!r}, topk={self.topk}, mask={self.mask!r}, axes={self.axes!r})"

@@ -7,7 +7,11 @@ For an image pair (a, b) of the same scene:
 * **masked non-matches**: a match pixel of a against a random *object* pixel of b that is not
   its match (farther than ``nonmatch_min_pixels`` from it); loss ``max(0, M − ‖φ_a − φ_b‖)²``;
 * **background non-matches**: a match pixel of a against a random *background* pixel of b;
-  same hinge.
+  same hinge;
+* optionally **local non-matches** (``local_per_match`` > 0, off in the reference): a match
+  pixel of a against an object pixel of b at ``local_radius`` pixels from its true match (a
+  ring around it), which pushes apart nearby surface points and so sharpens the argmin; they
+  are counted with the masked non-matches.
 
 Each non-match term is averaged over its *hard* negatives only (those with a positive hinge),
 as in the reference implementation ("scale by hard negatives"); the match term over all matches.
@@ -62,6 +66,8 @@ def sample_pair_pixels(
     background_per_match: int = 1,
     nonmatch_min_pixels: float = 3.0,
     generator: torch.Generator | None = None,
+    local_per_match: int = 0,
+    local_radius: tuple[float, float] = (4.0, 16.0),
 ) -> PairSamples:
     """Sample matches (object pixels of a seen in b), masked and background non-matches.
     ``depth_*`` (H, W) metres, ``mask_*`` (H, W) bool object masks. Fewer than ``n_matches``
@@ -86,6 +92,17 @@ def sample_pair_pixels(
     masked_b = obj_b[torch.randint(len(obj_b), (len(masked_a),), generator=g)]
     far = (masked_b - true_b).float().norm(dim=1) > nonmatch_min_pixels
     masked_a, masked_b = masked_a[far], masked_b[far]
+    if local_per_match > 0:
+        h, w = mask_b.shape
+        la = pa.repeat(local_per_match, 1)
+        lt = pb.repeat(local_per_match, 1)
+        r = torch.empty(len(la)).uniform_(*local_radius, generator=g)
+        phi = torch.empty(len(la)).uniform_(0.0, 2 * torch.pi, generator=g)
+        lb = torch.stack([lt[:, 0] + (r * torch.cos(phi)).round().long(), lt[:, 1] + (r * torch.sin(phi)).round().long()], dim=1)
+        inside = (lb[:, 0] >= 0) & (lb[:, 0] < w) & (lb[:, 1] >= 0) & (lb[:, 1] < h)
+        la, lb = la[inside], lb[inside]
+        on = mask_b[lb[:, 1], lb[:, 0]] & ((lb - lt[inside]).float().norm(dim=1) > nonmatch_min_pixels)
+        masked_a, masked_b = torch.cat([masked_a, la[on]]), torch.cat([masked_b, lb[on]])
 
     bg_b_all = _nonzero_uv(~mask_b)
     if len(bg_b_all) and background_per_match > 0:
@@ -129,9 +146,9 @@ def pixelwise_contrastive_loss(
     background, n_hb = _hinge(_gather(desc_a, s.background_a), _gather(desc_b, s.background_b), margin, hard_negative_scaling)
     loss = match + masked + background_weight * background
     stats = {
-        "match": float(match),
-        "masked_nonmatch": float(masked),
-        "background_nonmatch": float(background),
+        "match": float(match.detach()),
+        "masked_nonmatch": float(masked.detach()),
+        "background_nonmatch": float(background.detach()),
         "n_matches": s.n_matches,
         "hard_masked": n_hm / max(len(s.masked_a), 1),
         "hard_background": n_hb / max(len(s.background_a), 1),
