@@ -1,0 +1,305 @@
+"""Scripted closed-loop solvers over named TAC (Keypoints+Axes) controllers.
+
+Each task has a small state machine that picks, every policy step, an ordered tuple of
+controllers *by name* from the Keypoints+Axes set (ground-truth keypoints) and sends it through
+:class:`tac_maniskill.TACWrapper`; the phase changes read the simulator state (TCP pose,
+keypoints, handle and door angles). It shows that the wrapper's action space can do each
+task; it is not a learned policy.
+
+    python baselines/scripted_tac.py --env-id TAC-DoorOpen-v1 --split test --out door.json \\
+        --video-dir videos --variations 0 1 2
+
+Writes JSON with ``env_id``, ``success_rate`` and per-variation ``results`` (variation,
+success, policy steps, control steps, last phase), and optionally one MP4 per variation.
+
+Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
+
+* **button** (2 levels): line up over the button centre in the box-top plane
+  (``pos(x_obj)@kp0``, ``pos(y_obj)@kp0``), then press (``force(-z_obj)``) while the
+  error-axis attractor keeps the TCP centred in the null space of the press axis.
+* **block** (2 levels): with the TCP behind the block's near face, descend to the near top
+  edge's height (``force(z_obj)@kp2`` with ``force(y_obj)@kp2``), then push toward the top
+  centre (``force(x_obj)@kp7``) with ``pos(err)@kp2`` holding the edge's height and lateral
+  position; with the TCP over the block, reach the edge along the error axis first.
+* **door** (4 levels): turn the EE so that it points along the lever toward the spindle with
+  the fingers opening vertically (``rot(z_ee->-y_obj)``, ``rot(y_ee->z_obj)``) while rising
+  and lining up with the lever near its tip (``force(z_obj)@kp3``, ``force(y_obj)@kp3``);
+  reach ``handle_top`` (``pos(err)@kp3``) with the gripper open; while the latch holds, turn
+  the lever tip down with the open fingers around it (``curl(-x_obj)@kp0``), close, and pull
+  (``force(-x_obj)`` with the curl still holding the lever down). Once the door is off the
+  latch, a lost grip is re-taken on the lever at rest (the latch no longer matters) and the pull
+  continues (``force(-x_obj)`` with the rotation controllers following the door).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional
+
+import gymnasium as gym
+import numpy as np
+import torch
+import tyro
+from tqdm import tqdm
+
+import tac_maniskill  # noqa: F401  (registers the tasks)
+from tac_maniskill.controllers import tcp_pose_in_base
+from tac_maniskill.wrapper import TACWrapper
+
+TASK_OF_ENV = {
+    "TAC-ButtonPress-v1": "button_press",
+    "TAC-BlockTumble-v1": "block_tumble",
+    "TAC-DoorOpen-v1": "door_open",
+}
+
+
+@dataclass
+class Args:
+    env_id: str = "TAC-ButtonPress-v1"
+    """one of TAC-ButtonPress-v1, TAC-BlockTumble-v1, TAC-DoorOpen-v1"""
+    split: str = "test"
+    out: Path = Path("results/scripted_tac.json")
+    video_dir: Optional[Path] = None
+    """write one MP4 per variation here (rendered every policy step)"""
+    variations: Optional[list[int]] = None
+    """variation indices (default: the whole split)"""
+    handle_family: Optional[str] = None
+    """door only: simple (default), complex, config_a, config_b"""
+    seed: int = 0
+    hold_steps: int = 2
+    max_episode_steps: Optional[int] = None
+    """control-step limit (default: the env's registered limit)"""
+
+
+class _View:
+    """What a script reads each policy step: TCP pose, keypoints and object axes in the robot
+    base frame, plus the env's info."""
+
+    def __init__(self, env: TACWrapper, info: dict):
+        p, R = tcp_pose_in_base(env.unwrapped.agent)
+        self.tcp = p[0]
+        self.R = R[0]
+        self.keypoints = env.targets.keypoints[0]
+        self.axes = env.targets.axes[0, 3:]  # rows x_obj, y_obj, z_obj
+        self.info = info
+
+    def rel(self, k: int) -> torch.Tensor:
+        """TCP minus keypoint k, in object-axis coordinates (m)."""
+        return self.axes @ (self.tcp - self.keypoints[k])
+
+    def scalar(self, key: str) -> float:
+        return float(self.info[key].reshape(-1)[0]) if key in self.info else 0.0
+
+
+class Script:
+    """A phase machine: ``act(view) -> tuple of controller names`` (top priority first)."""
+
+    levels = 1
+
+    def reset(self) -> None:
+        self.phase = self.first
+        self.in_phase = 0
+
+    def _goto(self, phase: str) -> None:
+        if phase != self.phase:
+            self.phase, self.in_phase = phase, 0
+
+    def act(self, v: _View) -> tuple[str, ...]:
+        prev = self.phase
+        self.transition(v)
+        if self.phase == prev:
+            self.in_phase += 1
+        return self.controllers(v)
+
+    def transition(self, v: _View) -> None:
+        raise NotImplementedError
+
+    def controllers(self, v: _View) -> tuple[str, ...]:
+        raise NotImplementedError
+
+
+class ButtonScript(Script):
+    levels = 2
+    first = "align"
+
+    def transition(self, v):
+        if self.phase == "align" and v.rel(0)[:2].norm() < 0.004:
+            self._goto("press")
+
+    def controllers(self, v):
+        if self.phase == "align":
+            return ("pos(x_obj)@kp0", "pos(y_obj)@kp0")
+        return ("force(-z_obj)", "pos(err)@kp0")
+
+
+class BlockScript(Script):
+    levels = 2
+    first = "start"
+    EDGE, CENTRE = 2, 7  # top_near_edge_2, top_center_2
+    BEHIND = -0.012  # the fingers clear the near face when the TCP is this far behind it (m)
+
+    def transition(self, v):
+        r = v.rel(self.EDGE)
+        if self.phase == "start":
+            self._goto("descend" if r[0] < self.BEHIND else "reach")
+        elif self.phase == "descend" and abs(r[2]) < 0.005 and abs(r[1]) < 0.01:
+            self._goto("push")
+        elif self.phase == "reach" and r.norm() < 0.015:
+            self._goto("push")
+
+    def controllers(self, v):
+        e, c = self.EDGE, self.CENTRE
+        return {
+            "descend": (f"force(z_obj)@kp{e}", f"force(y_obj)@kp{e}"),
+            "reach": (f"pos(err)@kp{e}", "none"),
+            "push": (f"force(x_obj)@kp{c}", f"pos(err)@kp{e}"),
+        }[self.phase]
+
+
+class DoorScript(Script):
+    levels = 4
+    first = "orient"
+    ROT = ("rot(z_ee->-y_obj)", "rot(y_ee->z_obj)")
+    GRASP, ROOT = 3, 0  # handle_top (near the lever's tip), handle_root (on the spindle)
+    TURNED = 1.3  # rad, past the latch's 1.22
+    LATCH = 0.02  # rad, door angle below which the latch can catch
+
+    def _rot_error(self, v: _View) -> float:
+        pointing = torch.arccos((-v.R[:, 2] @ v.axes[1]).clamp(-1, 1))
+        fingers = torch.arccos((v.R[:, 1] @ v.axes[2]).clamp(-1, 1))
+        return float(pointing + fingers)
+
+    def transition(self, v):
+        r = v.rel(self.GRASP)
+        latched = v.scalar("door_angle") < self.LATCH
+        handle = v.scalar("handle_angle")
+        lined_up = abs(r[1]) < 0.01 and abs(r[2]) < 0.005
+        p = self.phase
+        if p == "orient" and self._rot_error(v) < 0.1 and lined_up:
+            self._goto("reach")
+        elif p == "reach" and r.norm() < 0.006:
+            self._goto("turn" if latched else "close")
+        elif p == "turn" and handle > self.TURNED:
+            self._goto("close")
+        elif p == "close" and self.in_phase >= 3:
+            self._goto("pull" if latched else "pull_free")
+        elif (p == "pull" and handle < 0.9 and not latched) or (p == "pull_free" and r.norm() > 0.02):
+            self._goto("reopen")  # lost the lever: take it again
+        elif p == "reopen" and self.in_phase >= 2:
+            self._goto("realign")
+        elif p == "realign" and lined_up:
+            self._goto("reach")
+
+    def controllers(self, v):
+        g, root, rot = self.GRASP, self.ROOT, self.ROT
+        latched = v.scalar("door_angle") < self.LATCH
+        return {
+            "orient": rot + (f"force(z_obj)@kp{g}", f"force(y_obj)@kp{g}"),
+            "reach": (f"pos(err)@kp{g}",) + rot,
+            "turn": (f"curl(-x_obj)@kp{root}",),
+            "close": ("gripper(close)", f"curl(-x_obj)@kp{root}") if latched else ("gripper(close)",) + rot,
+            "pull": ("force(-x_obj)", f"curl(-x_obj)@kp{root}"),
+            "pull_free": ("force(-x_obj)",) + rot,
+            "reopen": ("gripper(open)",) + rot,
+            "realign": rot + (f"force(z_obj)@kp{g}", f"force(y_obj)@kp{g}"),
+        }[self.phase]
+
+
+SCRIPTS = {"button_press": ButtonScript, "block_tumble": BlockScript, "door_open": DoorScript}
+
+
+def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
+    kwargs = dict(obs_mode="state", split=args.split, variation=variation)
+    if args.handle_family is not None:
+        kwargs["handle_family"] = args.handle_family
+    if args.max_episode_steps is not None:
+        kwargs["max_episode_steps"] = args.max_episode_steps
+    if render:
+        kwargs["render_mode"] = "rgb_array"
+    env = gym.make(args.env_id, **kwargs)
+    return TACWrapper(env, "keypoints+axes", "ground_truth", priority_levels=SCRIPTS[TASK_OF_ENV[args.env_id]].levels, hold_steps=args.hold_steps)
+
+
+def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path] = None) -> dict:
+    """One closed-loop episode; returns success, policy and control steps, last phase."""
+    _, info = env.reset(seed=seed)
+    script.reset()
+    frames = []
+    steps, success = 0, False
+    while True:
+        if video is not None:
+            frames.append(_frame(env))
+        names = script.act(_View(env, info))
+        names = tuple(names) + ("none",) * (script.levels - len(names))
+        _, _, terminated, truncated, info = env.step(env.controllers.indices(names))
+        steps += 1
+        success = bool(info["success"].reshape(-1)[0])
+        if bool(terminated.reshape(-1)[0]) or bool(truncated.reshape(-1)[0]):
+            break
+    if video is not None:
+        frames.append(_frame(env))
+        import imageio
+
+        video.parent.mkdir(parents=True, exist_ok=True)
+        imageio.mimwrite(video, frames, fps=10, macro_block_size=1)
+    return {
+        "success": success,
+        "steps": steps,
+        "control_steps": int(env.unwrapped.elapsed_steps.reshape(-1)[0]),
+        "last_phase": script.phase,
+    }
+
+
+def _frame(env) -> np.ndarray:
+    img = env.render()
+    img = img.cpu().numpy() if isinstance(img, torch.Tensor) else np.asarray(img)
+    return img[0] if img.ndim == 4 else img
+
+
+def main(args: Args) -> dict:
+    if args.env_id not in TASK_OF_ENV:
+        raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
+    task = TASK_OF_ENV[args.env_id]
+    probe = make_env(args, 0, render=False)
+    n_var = len(probe.unwrapped.specs)
+    probe.close()
+    variations = list(range(n_var)) if args.variations is None else list(args.variations)
+    bad = [v for v in variations if not 0 <= v < n_var]
+    if bad:
+        raise ValueError(f"--variations {bad}: allowed 0..{n_var - 1} for the {args.split} split")
+    script = SCRIPTS[task]()
+    results = []
+    t0 = time.time()
+    for v in tqdm(variations, desc=args.env_id):
+        env = make_env(args, v, render=args.video_dir is not None)
+        video = None if args.video_dir is None else args.video_dir / f"{args.env_id}_{args.split}_{v:02d}.mp4"
+        r = run_episode(env, script, seed=args.seed + v, video=video)
+        env.close()
+        results.append({"variation": v, **r, **({"video": str(video)} if video else {})})
+    solved = sum(r["success"] for r in results)
+    out = {
+        "env_id": args.env_id,
+        "split": args.split,
+        "handle_family": args.handle_family,
+        "controllers": "keypoints+axes",
+        "keypoints": "ground_truth",
+        "priority_levels": script.levels,
+        "hold_steps": args.hold_steps,
+        "success_rate": solved / len(results) if results else 0.0,
+        "solved": solved,
+        "num_variations": len(results),
+        "results": results,
+        "wall_s": round(time.time() - t0, 1),
+        "args": {k: (str(x) if isinstance(x, Path) else x) for k, x in asdict(args).items()},
+    }
+    print(f"{args.env_id} {args.split}: solved {solved}/{len(results)}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

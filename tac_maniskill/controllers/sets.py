@@ -1,0 +1,251 @@
+"""The controller sets of the paper (Table II): TAC (Manual), TAC (Keypoints), TAC (Keypoints+Axes).
+
+Keypoint indices follow the env's ``keypoint_names`` (:data:`KEYPOINT_NAMES`):
+
+* button press: kp0 ``button_center``, kp1 ``button_rim``;
+* block tumble: kp0–kp4 ``top_near_edge_0..4`` (along the top edge facing the robot), kp5–kp9
+  ``top_center_0..4`` (a parallel row through the top's centre);
+* door open: kp0 ``handle_root`` (where the handle meets the door), kp1 ``handle_middle``,
+  kp2 ``handle_end``, kp3 ``handle_top``.
+
+Object axes: button and block: the box/block frame (z up at rest; the block's x points away
+from the robot, its y is the tumble axis); door: the handle link frame (x the door normal,
+pointing away from the robot; y along the lever at rest, toward the hinge; z up at rest).
+
+**TAC (Keypoints+Axes)** is generated from the keypoints × candidate axes following appendix B
+(:func:`keypoints_axes_set`). The candidate axes are the world and object axes; appendix B's
+rules, and therefore its counts, use only the object axes ("along each object axis", "the
+handle axes"), so the world axes appear only in the hand-made sets. Interpretations, chosen so
+that the counts come out as in Table II:
+
+* button (14, 2 keypoints): per keypoint an error-axis attractor (2) and an attractor along
+  each object axis (2 × 3 = 6, appendix B's "total of 6"), plus force controllers along ± each
+  object axis without a position (6);
+* block tumble (40, 10 keypoints): per keypoint an error-axis attractor (10) and a force
+  attractor along each object axis (10 × 3 = 30). A force attractor pushes toward its
+  keypoint along the axis (see ``specs``), so it needs no sign;
+* door (51, 4 keypoints): gripper open and close (2); per keypoint an error-axis attractor
+  (4); rotation controllers aligning each EE axis with ± each handle axis (3 × 3 × 2 = 18);
+  per keypoint a curl attractor about each handle axis (4 × 3 = 12); force controllers along
+  the negative handle axes without a position (3: −x pulls toward the robot); per keypoint a
+  force attractor along each handle axis (4 × 3 = 12). The curl attractors turn right-handed
+  about the *negative* handle axes, like the paper's force controllers: about −x_obj (the
+  spindle's positive direction) that turns the lever tip down, which is what frees the latch.
+
+**TAC (Manual)** uses hand-chosen controllers with the env's ground-truth semantic points as
+targets (``ground_truth_targets``): button 5, tumble 10, door 8. **TAC (Keypoints)** is the
+same list with the targets taken from the keypoint provider (the paper reuses the manual axes
+with inferred keypoints), so with the ground-truth provider the two coincide.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+from tac_maniskill.controllers.action import GRIPPER_CLOSED, GRIPPER_OPEN
+from tac_maniskill.controllers.specs import (
+    EE_AXES,
+    OBJECT_AXES,
+    Axis,
+    ControllerSet,
+    ControllerSpec,
+    Gains,
+    Kind,
+)
+
+__all__ = [
+    "TASKS",
+    "SET_KINDS",
+    "KEYPOINT_NAMES",
+    "TASK_GAINS",
+    "TASK_REFRESH",
+    "manual_set",
+    "keypoints_set",
+    "keypoints_axes_set",
+    "controller_set",
+    "named_controllers",
+]
+
+TASKS = ("button_press", "block_tumble", "door_open")
+SET_KINDS = ("manual", "keypoints", "keypoints+axes")
+
+KEYPOINT_NAMES = {
+    "button_press": ("button_center", "button_rim"),
+    "block_tumble": tuple(f"top_near_edge_{i}" for i in range(5)) + tuple(f"top_center_{i}" for i in range(5)),
+    "door_open": ("handle_root", "handle_middle", "handle_end", "handle_top"),
+}
+
+# Force gains: the arm is position controlled, and pressing on a rigid surface it measured about
+# 4.7 kN/m between the commanded offset and the contact force (1 cm -> ~45 N). The admittance
+# law dx = k_f (f_d - f) is stable only for k_f * 4700 < 1, so k_f = 1.5e-4 m/N (k_f K ~ 0.7).
+# In free space the EE then moves k_f * f_d per control step (commanded; the arm achieves ~0.4
+# of it), and against a rigid surface it settles at f ~ f_d * k_f K / (1 + k_f K) ~ 0.41 f_d.
+TASK_GAINS = {
+    "button_press": Gains(f_d=40.0, k_f=1.5e-4),  # ~16 N on the box; the button needs < 7 N
+    "block_tumble": Gains(f_d=100.0, k_f=1.5e-4),  # 1.5 cm/step free; a 0.3 kg block tips at a few N
+    "door_open": Gains(f_d=80.0, k_f=1.5e-4, curl_speed=0.015),  # 1.2 cm/step pull
+}
+
+TASK_REFRESH = {
+    # the box and button stay where they are: keypoints read once, as from a camera image at reset
+    "button_press": "reset",
+    # the block moves once pushed, the handle turns and the door swings while manipulated: the
+    # targets and object axes follow them (after every policy step, i.e. within 0.1 s)
+    "block_tumble": "policy_step",
+    "door_open": "policy_step",
+}
+
+_DEFAULT_GRIPPER = {"button_press": GRIPPER_CLOSED, "block_tumble": GRIPPER_CLOSED, "door_open": GRIPPER_OPEN}
+
+W = {c: Axis("w", i) for i, c in enumerate("xyz")}
+O = {c: Axis("obj", i) for i, c in enumerate("xyz")}
+E = {c: Axis("ee", i) for i, c in enumerate("xyz")}
+
+
+def _check_task(task: str) -> None:
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; allowed {list(TASKS)}")
+
+
+def _pos(kp: int, axis: Optional[Axis], g: Gains) -> ControllerSpec:
+    return ControllerSpec(Kind.POSITION, keypoint=kp, axis=axis, gains=g)
+
+
+def _force(axis: Axis, g: Gains, kp: Optional[int] = None) -> ControllerSpec:
+    return ControllerSpec(Kind.FORCE, keypoint=kp, axis=axis, gains=g)
+
+
+def _curl(kp: int, axis: Axis, g: Gains) -> ControllerSpec:
+    return ControllerSpec(Kind.CURL, keypoint=kp, axis=axis, gains=g)
+
+
+def _rot(ee: Axis, target: Axis, g: Gains) -> ControllerSpec:
+    return ControllerSpec(Kind.ROTATION, axis=target, ee_axis=ee, gains=g)
+
+
+def _gripper(value: float) -> ControllerSpec:
+    return ControllerSpec(Kind.GRIPPER, gripper=value)
+
+
+def _manual_controllers(task: str, g: Gains) -> list[ControllerSpec]:
+    if task == "button_press":
+        return [
+            _pos(0, None, g),  # reach the button centre
+            _pos(0, O["x"], g),  # line up over it in the box-top plane
+            _pos(0, O["y"], g),
+            _force(-O["z"], g),  # press
+            _force(O["z"], g),  # back off
+        ]
+    if task == "block_tumble":
+        return [
+            _pos(0, None, g),  # reach the near top edge: left, middle, right
+            _pos(2, None, g),
+            _pos(4, None, g),
+            _force(O["x"], g, kp=5),  # push across the top toward the top centre row
+            _force(O["x"], g, kp=7),
+            _force(O["x"], g, kp=9),
+            _pos(2, O["y"], g),  # line up with the edge's middle sideways
+            _pos(2, W["z"], g),  # and in height
+            _force(O["z"], g, kp=2),  # settle at the edge's height
+            _force(O["x"], g, kp=2),  # come back to the edge's plane
+        ]
+    return [
+        _gripper(GRIPPER_OPEN),
+        _gripper(GRIPPER_CLOSED),
+        _pos(1, None, g),  # reach the middle of the lever
+        _pos(1, W["z"], g),  # in height only
+        _rot(E["y"], O["x"], g),  # fingers open along the door normal (they straddle the lever)
+        _rot(E["z"], -O["z"], g),  # EE pointing down the handle's z (follows the lever as it turns)
+        _curl(0, -O["x"], g),  # turn the lever tip down about the spindle
+        _force(-O["x"], g),  # pull the door toward the robot
+    ]
+
+
+def manual_set(task: str) -> ControllerSet:
+    """TAC (Manual): hand-chosen controllers, ground-truth targets (button 5, tumble 10, door 8)."""
+    _check_task(task)
+    return ControllerSet(
+        "manual",
+        task,
+        tuple(_manual_controllers(task, TASK_GAINS[task])),
+        len(KEYPOINT_NAMES[task]),
+        ground_truth_targets=True,
+        default_gripper=_DEFAULT_GRIPPER[task],
+        refresh=TASK_REFRESH[task],
+    )
+
+
+def keypoints_set(task: str) -> ControllerSet:
+    """TAC (Keypoints): the manual controllers and axes, targets from the keypoint provider."""
+    _check_task(task)
+    return ControllerSet(
+        "keypoints",
+        task,
+        tuple(_manual_controllers(task, TASK_GAINS[task])),
+        len(KEYPOINT_NAMES[task]),
+        default_gripper=_DEFAULT_GRIPPER[task],
+        refresh=TASK_REFRESH[task],
+    )
+
+
+def keypoints_axes_set(
+    task: str,
+    num_keypoints: Optional[int] = None,
+    object_axes: Sequence[Axis] = OBJECT_AXES,
+) -> ControllerSet:
+    """TAC (Keypoints+Axes): generated from keypoints × candidate object axes (appendix B).
+
+    Args:
+        task: task key.
+        num_keypoints: keypoints the provider returns (default the paper's 2 / 10 / 4); the
+            generated set grows with it by the same rules.
+        object_axes: the candidate object axes (default x, y, z of the object frame).
+
+    Returns:
+        14 (button), 40 (tumble) or 51 (door) controllers with the default arguments.
+    """
+    _check_task(task)
+    k = len(KEYPOINT_NAMES[task]) if num_keypoints is None else int(num_keypoints)
+    if k < 1:
+        raise ValueError(f"num_keypoints={num_keypoints!r}: need at least one keypoint")
+    g = TASK_GAINS[task]
+    kps = range(k)
+    out: list[ControllerSpec] = []
+    if task == "button_press":
+        out += [_pos(i, None, g) for i in kps]
+        out += [_pos(i, a, g) for i in kps for a in object_axes]
+        out += [_force(sa, g) for a in object_axes for sa in (a, -a)]
+    elif task == "block_tumble":
+        out += [_pos(i, None, g) for i in kps]
+        out += [_force(a, g, kp=i) for i in kps for a in object_axes]
+    else:
+        out += [_gripper(GRIPPER_OPEN), _gripper(GRIPPER_CLOSED)]
+        out += [_pos(i, None, g) for i in kps]
+        out += [_rot(e, sa, g) for e in EE_AXES for a in object_axes for sa in (a, -a)]
+        out += [_curl(i, -a, g) for i in kps for a in object_axes]
+        out += [_force(-a, g) for a in object_axes]
+        out += [_force(a, g, kp=i) for i in kps for a in object_axes]
+    return ControllerSet(
+        "keypoints+axes", task, tuple(out), k, default_gripper=_DEFAULT_GRIPPER[task], refresh=TASK_REFRESH[task]
+    )
+
+
+def controller_set(kind: str, task: str, num_keypoints: Optional[int] = None) -> ControllerSet:
+    """The set called ``kind`` ("manual", "keypoints" or "keypoints+axes") for ``task``."""
+    if kind == "manual":
+        return manual_set(task)
+    if kind == "keypoints":
+        return keypoints_set(task)
+    if kind == "keypoints+axes":
+        return keypoints_axes_set(task, num_keypoints)
+    raise ValueError(f"unknown controller set {kind!r}; allowed {list(SET_KINDS)} or a list of controller names/specs")
+
+
+def named_controllers(task: str, num_keypoints: Optional[int] = None) -> dict[str, ControllerSpec]:
+    """Every controller of the task's sets by name (Keypoints+Axes first, then the manual
+    ones): the names a custom list may use."""
+    out: dict[str, ControllerSpec] = {}
+    for s in (keypoints_axes_set(task, num_keypoints), keypoints_set(task)):
+        for c in s:
+            out.setdefault(c.name, c)
+    return out

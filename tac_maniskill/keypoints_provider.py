@@ -1,0 +1,106 @@
+"""Where the controllers' keypoint targets and candidate object axes come from.
+
+A *keypoint provider* is any callable ``provider(env, obs) -> (num_envs, K, 3)`` returning K
+world-frame points (metres) per parallel env, in a fixed order that the controller sets index
+(``kp0 … kp{K-1}``). ``env`` is the unwrapped ManiSkill env, ``obs`` the latest raw observation
+the env returned (for a provider that reads a camera image; a provider may also render the
+env's sensors itself). Two optional attributes refine how the wrapper uses it:
+
+* ``refresh``: the finest schedule at which calling it is cheap, one of :data:`REFRESH_MODES`
+  (a plain callable counts as ``"reset"``: it is called at reset only);
+* ``object_axes(env, obs) -> (num_envs, 3, 3)``: the candidate object axes (columns, world
+  frame). Without it the env's ground-truth ``object_axes()`` are used, which is what the paper
+  does ("we directly use the object axes and the global axes as our candidate axes").
+
+:class:`GroundTruthKeypoints` reads the env's semantic keypoints (``semantic_keypoints()``):
+it is for evaluation, the scripted solvers and the TAC (Manual) baseline. A descriptor-based
+provider (Dense Object Nets) plugs in as another callable with the same signature.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable, Protocol, Union, runtime_checkable
+
+import torch
+
+__all__ = [
+    "REFRESH_MODES",
+    "KeypointProvider",
+    "GroundTruthKeypoints",
+    "resolve_provider",
+    "provider_refresh",
+    "provider_object_axes",
+    "coarsest_refresh",
+]
+
+REFRESH_MODES = ("reset", "policy_step", "control_step")
+"""Keypoint refresh schedules, coarsest first: once per episode (at reset), after every policy
+step, after every control step."""
+
+
+@runtime_checkable
+class KeypointProvider(Protocol):
+    """``provider(env, obs)`` -> (num_envs, K, 3) world-frame keypoints, metres."""
+
+    def __call__(self, env: Any, obs: Any) -> torch.Tensor: ...
+
+
+class GroundTruthKeypoints:
+    """The env's semantic keypoints and object axes, read from the simulator state.
+
+    Cheap (a few link poses), so it may be refreshed every control step; it tracks moving parts
+    such as the door handle exactly. The names are the env's ``keypoint_names``.
+    """
+
+    refresh = "control_step"
+
+    def __call__(self, env: Any, obs: Any = None) -> torch.Tensor:
+        return env.semantic_keypoints()
+
+    def object_axes(self, env: Any, obs: Any = None) -> torch.Tensor:
+        return env.object_axes()
+
+    @staticmethod
+    def names(env: Any) -> list[str]:
+        """Keypoint names in index order (``kp0`` is the first)."""
+        return list(env.keypoint_names)
+
+    def __repr__(self) -> str:
+        return "GroundTruthKeypoints()"
+
+
+ProviderLike = Union[str, Callable[[Any, Any], torch.Tensor]]
+
+
+def resolve_provider(provider: ProviderLike) -> Callable[[Any, Any], torch.Tensor]:
+    """``"ground_truth"`` -> :class:`GroundTruthKeypoints`; a callable is returned unchanged."""
+    if isinstance(provider, str):
+        if provider == "ground_truth":
+            return GroundTruthKeypoints()
+        raise ValueError(f"unknown keypoint provider {provider!r}: allowed 'ground_truth' or a callable (env, obs) -> (num_envs, K, 3)")
+    if not callable(provider):
+        raise ValueError(f"keypoints={provider!r} is neither 'ground_truth' nor a callable (env, obs) -> (num_envs, K, 3)")
+    return provider
+
+
+def provider_refresh(provider: Callable) -> str:
+    """The finest refresh schedule ``provider`` declares (``"reset"`` when it declares none)."""
+    mode = getattr(provider, "refresh", "reset")
+    if mode not in REFRESH_MODES:
+        raise ValueError(f"{provider!r}.refresh = {mode!r}; allowed {list(REFRESH_MODES)}")
+    return mode
+
+
+def provider_object_axes(provider: Callable, env: Any, obs: Any) -> torch.Tensor:
+    """Candidate object axes (num_envs, 3, 3), columns in the world frame: the provider's own
+    ``object_axes`` when it has one, else the env's ground truth."""
+    fn = getattr(provider, "object_axes", None)
+    return fn(env, obs) if fn is not None else env.object_axes()
+
+
+def coarsest_refresh(*modes: str) -> str:
+    """The coarsest of the given refresh schedules (``"reset"`` < ``"policy_step"`` < ...)."""
+    for mode in modes:
+        if mode not in REFRESH_MODES:
+            raise ValueError(f"unknown refresh schedule {mode!r}; allowed {list(REFRESH_MODES)}")
+    return min(modes, key=REFRESH_MODES.index)
