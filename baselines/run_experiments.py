@@ -1,0 +1,51 @@
+"""Run the comparison grid (tasks × methods × seeds) one run after another, resumably.
+
+    python baselines/run_experiments.py --env-ids TAC-ButtonPress-v1 --methods ee_space tac_manual --seeds 0 1 2 --total-steps 30000
+
+Each run is ``train_ppo.py`` with ``--resume``: re-running the same command after a crash or a
+kill continues the unfinished run from its last checkpoint and skips finished ones. Then
+``report.py`` gathers the results.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Optional
+
+import tyro
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import train_ppo  # noqa: E402
+
+from tac_maniskill.training import ENV_IDS, METHODS  # noqa: E402
+
+
+@dataclass
+class Args:
+    env_ids: list[str] = field(default_factory=lambda: list(ENV_IDS))
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
+    total_steps: Optional[int] = None
+    """policy steps per run, shared by every method of a task (default: train_ppo.DEFAULT_BUDGET)"""
+    num_envs: int = 2
+    run_dir: Path = Path("runs")
+    keypoints: str = "ground_truth"
+    eval_every: int = 5_000
+    checkpoint_every: int = 2_500
+
+
+def main(args: Args) -> None:
+    for env_id in args.env_ids:
+        for seed in args.seeds:
+            for method in args.methods:
+                train_ppo.main(train_ppo.Args(
+                    env_id=env_id, method=method, seed=seed, total_steps=args.total_steps, num_envs=args.num_envs,
+                    run_dir=args.run_dir, keypoints=args.keypoints, eval_every=args.eval_every,
+                    checkpoint_every=args.checkpoint_every, resume=True,
+                ))
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
