@@ -64,6 +64,8 @@ class Args:
     out: Path = Path("results/scripted_tac.json")
     video_dir: Optional[Path] = None
     """write one MP4 per variation here (rendered every policy step)"""
+    video_size: int = 512
+    """video frame width and height, pixels"""
     variations: Optional[list[int]] = None
     """variation indices (default: the whole split)"""
     handle_family: Optional[str] = None
@@ -219,6 +221,7 @@ def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
         kwargs["max_episode_steps"] = args.max_episode_steps
     if render:
         kwargs["render_mode"] = "rgb_array"
+        kwargs["human_render_camera_configs"] = dict(width=args.video_size, height=args.video_size)
     env = gym.make(args.env_id, **kwargs)
     return TACWrapper(env, "keypoints+axes", "ground_truth", priority_levels=SCRIPTS[TASK_OF_ENV[args.env_id]].levels, hold_steps=args.hold_steps)
 

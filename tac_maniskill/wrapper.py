@@ -204,6 +204,7 @@ class TACWrapper(gym.Wrapper):
         self._gripper = torch.full((self.num_envs, 1), float(self.controllers.default_gripper), device=self.device)
         self._targets: Optional[Targets] = None
         self._plans: OrderedDict[bytes, ControllerPlan] = OrderedDict()
+        self._single_actions = [np.full((1, 1), c, dtype=np.int64) for c in range(n)]
         self._last_obs = obs0
 
     # ------------------------------------------------------------------ construction helpers
@@ -263,15 +264,19 @@ class TACWrapper(gym.Wrapper):
 
     # ------------------------------------------------------------------ targets and state
     def _refresh_targets(self, obs: Any, rows=None) -> None:
-        """Read keypoints and object axes from the provider into the base frame."""
+        """Read keypoints and object axes from the provider into the base frame (in place after
+        the first call; ``rows``: only those envs, after a partial reset)."""
         base = self.base_env
-        kp = self._frame.points(self._check_keypoints(self.provider(base, obs), self.provider).to(torch.float32))
-        axes = candidate_axes(self._frame.matrices(provider_object_axes(self.provider, base, obs).to(torch.float32)))
-        if self._targets is None or rows is None:
-            self._targets = Targets(kp, axes)
+        kp = self._frame.points(self._check_keypoints(self.provider(base, obs), self.provider))
+        axes = self._frame.matrices(provider_object_axes(self.provider, base, obs))
+        if self._targets is None:
+            self._targets = Targets(kp.to(torch.float32), candidate_axes(axes.to(torch.float32)))
+        elif rows is None:
+            self._targets.keypoints.copy_(kp)
+            self._targets.axes[:, 3:] = axes.transpose(1, 2)
         else:
-            self._targets.keypoints[rows] = kp[rows]
-            self._targets.axes[rows] = axes[rows]
+            self._targets.keypoints[rows] = kp[rows].to(torch.float32)
+            self._targets.axes[rows, 3:] = axes[rows].transpose(1, 2).to(torch.float32)
 
     def _ee_state(self, plan: ControllerPlan) -> EEState:
         raw = self.base_env.agent.tcp.pose.raw_pose
@@ -302,9 +307,13 @@ class TACWrapper(gym.Wrapper):
         b, L, n = self.num_envs, self.priority_levels, len(self.controllers)
         if isinstance(action, (bool, np.bool_)):
             raise ValueError(f"action {action!r} is a bool; expected integer controller indices")
+        if b == 1 and L == 1 and isinstance(action, (int, np.integer)):  # the common single-env case
+            if not 0 <= action < n:
+                raise ValueError(f"action index {action} at the top priority level is out of range: allowed 0..{n - 1} ({n} controllers)")
+            return self._single_actions[int(action)]
         if isinstance(action, torch.Tensor):
             arr = action.detach().cpu().numpy()
-        elif isinstance(action, (int, np.integer, np.ndarray, list, tuple)):
+        elif isinstance(action, (int, float, np.integer, np.floating, np.ndarray, list, tuple)):
             arr = np.asarray(action)
         else:
             raise ValueError(f"action {action!r} of type {type(action).__name__}: expected an int, or a numpy / torch integer array")

@@ -9,6 +9,26 @@ from tac_maniskill.controllers.action import (
     ee_delta_to_action,
     tcp_pose_in_base,
 )
+from tac_maniskill.controllers.sets import (
+    SET_KINDS,
+    TASKS,
+    controller_set,
+    keypoints_axes_set,
+    keypoints_set,
+    manual_set,
+    named_controllers,
+)
+from tac_maniskill.controllers.specs import (
+    Axis,
+    ControllerPlan,
+    ControllerSet,
+    ControllerSpec,
+    EEState,
+    Gains,
+    Kind,
+    Targets,
+    candidate_axes,
+)
 from tac_maniskill.controllers.math import (
     any_perpendicular,
     axis_angle_to_matrix,
@@ -31,6 +51,22 @@ from tac_maniskill.controllers.math import (
 )
 
 __all__ = [
+    "SET_KINDS",
+    "TASKS",
+    "controller_set",
+    "keypoints_axes_set",
+    "keypoints_set",
+    "manual_set",
+    "named_controllers",
+    "Axis",
+    "ControllerPlan",
+    "ControllerSet",
+    "ControllerSpec",
+    "EEState",
+    "Gains",
+    "Kind",
+    "Targets",
+    "candidate_axes",
     "GRIPPER_CLOSED",
     "GRIPPER_OPEN",
     "MANISKILL_ROTATION_SIGN",

@@ -1,0 +1,288 @@
+"""TACWrapper: action spaces and parsing, hold semantics, observation, info, keypoint
+providers, SB3 and ManiSkillVectorEnv compatibility."""
+
+import re
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import tac_maniskill
+from tac_maniskill.controllers import EEActionConfig, ee_delta_to_action, tcp_pose_in_base
+from tac_maniskill.keypoints_provider import GroundTruthKeypoints
+from tac_maniskill.wrapper import SB3Env, TACWrapper
+
+
+def _make(env_id="TAC-ButtonPress-v1", **kwargs):
+    return gym.make(env_id, obs_mode="state", split="test", variation=0, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def button():
+    env = TACWrapper(_make(), "keypoints+axes")
+    env.reset(seed=0)
+    yield env
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def door2():
+    env = TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes", priority_levels=2)
+    env.reset(seed=0)
+    yield env
+    env.close()
+
+
+def test_package_exports_the_wrapper_lazily():
+    assert tac_maniskill.TACWrapper is TACWrapper
+
+
+def test_action_spaces(button, door2):
+    assert button.action_space == gym.spaces.Discrete(14)
+    assert door2.action_space == gym.spaces.MultiDiscrete([51, 52])
+    assert door2.single_action_space == door2.action_space
+    base_dim = button.unwrapped.single_observation_space.shape[0]
+    assert button.single_observation_space.shape == (base_dim + 3 * 2 + 9,)
+    assert button.observation_space.shape == (1, base_dim + 3 * 2 + 9)
+
+
+@pytest.mark.parametrize(
+    "action", [3, np.int64(3), np.array(3), np.array([3]), np.array([[3]], dtype=np.int32), torch.tensor(3), torch.tensor([3])]
+)
+def test_single_level_accepts_ints_numpy_and_torch(button, action):
+    _, _, _, _, info = button.step(action)
+    assert info["tac_controllers"] == [(button.controllers.names[3],)]
+    assert info["tac_action"].tolist() == [[3]]
+
+
+@pytest.mark.parametrize("action", [[3, 51], (0, 7), np.array([3, 51]), torch.tensor([[3, 51]]), np.array([[50, 0]], dtype=np.uint8)])
+def test_two_levels_accept_lists_numpy_and_torch(door2, action):
+    _, _, _, _, info = door2.step(action)
+    idx = np.asarray(torch.as_tensor(action)).reshape(1, 2)
+    names = door2.controllers.names + ["none"]
+    assert info["tac_controllers"] == [tuple(names[int(i)] for i in idx[0])]
+    assert door2.controller_names(np.array([[0, 51]])) == [("gripper(open)", "none")]
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        (-1, "out of range: allowed 0..13"),
+        (14, "out of range: allowed 0..13"),
+        (np.array([14]), "out of range: allowed 0..13"),
+        (2.5, "dtype float64; expected integer"),
+        (np.array([1.0]), "dtype float64; expected integer"),
+        (np.nan, "contains NaN"),
+        (torch.tensor([float("nan")]), "contains NaN"),
+        (True, "is a bool"),
+        (np.array([1, 2]), re.escape("shape (2,); allowed shapes")),
+        ("3", "expected an int"),
+    ],
+)
+def test_bad_single_level_actions_raise(button, action, message):
+    with pytest.raises(ValueError, match=message):
+        button.step(action)
+
+
+@pytest.mark.parametrize(
+    "action, message",
+    [
+        ([51, 0], "top priority level is out of range: allowed 0..50"),
+        ([0, 52], r"lower priority level is out of range: allowed 0..51 \(51 = none\)"),
+        ([0, -3], "lower priority level is out of range"),
+        (3, re.escape("shape (); allowed shapes [(1, 2), (2,)]")),
+        ([[0, 1, 2]], "allowed shapes"),
+    ],
+)
+def test_bad_two_level_actions_raise(door2, action, message):
+    with pytest.raises(ValueError, match=message):
+        door2.step(action)
+
+
+def test_unknown_controller_name_lists_the_valid_ones():
+    with pytest.raises(ValueError) as err:
+        TACWrapper(_make(), ["pos(err)@kp0", "pos(sideways)@kp0"])
+    msg = str(err.value)
+    assert "pos(sideways)@kp0" in msg and "valid names" in msg and "force(-z_obj)" in msg and "pos(x_obj)@kp1" in msg
+
+
+def test_custom_list_and_bad_arguments():
+    env = TACWrapper(_make(), ["force(-z_obj)", "pos(err)@kp0"])
+    assert env.action_space == gym.spaces.Discrete(2) and env.controllers.names == ["force(-z_obj)", "pos(err)@kp0"]
+    env.close()
+    with pytest.raises(ValueError, match="allowed"):
+        TACWrapper(_make(), "all-of-them")
+    with pytest.raises(ValueError, match="hold_steps"):
+        TACWrapper(_make(), hold_steps=0)
+    with pytest.raises(ValueError, match="pd_ee_delta_pose"):
+        TACWrapper(_make(control_mode="pd_joint_delta_pos"))
+    with pytest.raises(ValueError, match="ground-truth"):
+        TACWrapper(_make(), "manual", keypoints=lambda env, obs: env.semantic_keypoints())
+
+
+@pytest.mark.parametrize("hold", [1, 2, 3])
+def test_each_policy_step_holds_for_hold_steps_control_steps(hold):
+    env = TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes", hold_steps=hold)
+    env.reset(seed=0)
+    base = env.unwrapped
+    idle = env.controllers.index("gripper(open)")  # no motion: the episode cannot end early
+    for k in range(1, 4):
+        _, _, terminated, truncated, _ = env.step(idle)
+        assert not terminated.any() and not truncated.any()
+        assert int(base.elapsed_steps[0]) == k * hold
+    env.close()
+
+
+def test_hold_ends_early_when_the_episode_truncates():
+    env = TACWrapper(_make(max_episode_steps=3), "keypoints+axes", hold_steps=2)
+    env.reset(seed=0)
+    idle = env.controllers.index("pos(x_obj)@kp0")
+    _, _, _, truncated, _ = env.step(idle)
+    assert not truncated.any()
+    _, _, _, truncated, _ = env.step(idle)
+    assert truncated.all() and int(env.unwrapped.elapsed_steps[0]) == 3
+    env.close()
+
+
+def test_reward_is_the_sum_over_the_hold():
+    env = TACWrapper(_make(), "keypoints+axes", hold_steps=3)
+    env.reset(seed=0)
+    rewards = []
+    inner = env.env
+    step = inner.step
+
+    def spy(action):
+        out = step(action)
+        rewards.append(out[1].clone())
+        return out
+
+    inner.step = spy
+    _, reward, _, _, _ = env.step(env.controllers.index("pos(z_obj)@kp0"))
+    assert len(rewards) == 3
+    torch.testing.assert_close(reward, sum(rewards))
+    env.close()
+
+
+def test_closed_loop_action_is_the_controller_output_through_ee_delta_to_action():
+    env = TACWrapper(_make(), "keypoints+axes", hold_steps=2)
+    env.reset(seed=0)
+    sent = []
+    inner = env.env
+    step = inner.step
+    states = []
+
+    def spy(action):
+        p, _ = tcp_pose_in_base(env.unwrapped.agent)
+        states.append(p.clone())
+        sent.append(action.clone())
+        return step(action)
+
+    inner.step = spy
+    env.step(env.controllers.index("pos(err)@kp0"))
+    kp = env.targets.keypoints[:, 0]
+    for p, a in zip(states, sent):  # recomputed from the current TCP every control step
+        expected = ee_delta_to_action(kp - p, torch.zeros(1, 3), env.controllers.default_gripper, EEActionConfig())
+        torch.testing.assert_close(a, expected, atol=1e-5, rtol=1e-4)
+    assert not torch.allclose(sent[0], sent[1])
+    env.close()
+
+
+def test_observation_appends_keypoints_relative_to_the_tcp_and_object_axes():
+    env = TACWrapper(_make("TAC-BlockTumble-v1"), "keypoints+axes")
+    obs, _ = env.reset(seed=0)
+    base = env.unwrapped
+    k = len(base.keypoint_names)
+    assert obs.shape == (1, base.single_observation_space.shape[0] + 3 * k + 9)
+    rel = obs[0, -9 - 3 * k : -9].reshape(k, 3)
+    torch.testing.assert_close(rel, (base.semantic_keypoints() - base.agent.tcp.pose.p[:, None])[0], atol=1e-5, rtol=0)
+    torch.testing.assert_close(obs[0, -9:].reshape(3, 3), base.object_axes()[0].T, atol=1e-6, rtol=0)
+    env.close()
+
+
+def test_keypoint_refresh_defaults_and_custom_providers():
+    assert TACWrapper(_make(), "keypoints+axes").keypoint_refresh == "reset"
+    door = TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes")
+    assert door.keypoint_refresh == "policy_step"
+    assert TACWrapper(_make("TAC-DoorOpen-v1"), keypoint_refresh="control_step").keypoint_refresh == "control_step"
+
+    calls = []
+
+    def shifted(env, obs):  # a plain callable: three points, called at reset only by default
+        calls.append(1)
+        return env.semantic_keypoints()[:, :3] + 0.01
+
+    env = TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes", keypoints=shifted)
+    assert env.keypoint_refresh == "reset" and env.num_keypoints == 3 and len(env.controllers) == 2 + 3 + 18 + 9 + 3 + 9
+    env.reset(seed=0)
+    n = len(calls)
+    env.step(0)
+    assert len(calls) == n
+    torch.testing.assert_close(env.targets.keypoints, env.unwrapped.semantic_keypoints()[:, :3] + 0.01 + 0.615 * torch.tensor([1.0, 0, 0]))
+    with pytest.raises(ValueError, match="needs 4"):
+        TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints", keypoints=shifted)
+    with pytest.raises(ValueError, match="expected a torch tensor"):
+        TACWrapper(_make(), keypoints=lambda env, obs: np.zeros((1, 2, 3)))
+    door.close()
+    env.close()
+
+
+def test_door_targets_follow_the_handle_each_policy_step():
+    env = TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes")
+    env.reset(seed=0)
+    base = env.unwrapped
+    qpos = base.door.get_qpos().clone()
+    qpos[:, 1] = 0.8  # turn the handle by hand
+    base.door.set_qpos(qpos)
+    env.step(env.controllers.index("gripper(open)"))
+    gt = GroundTruthKeypoints()
+    torch.testing.assert_close(env.targets.keypoints[:, 2], gt(base)[:, 2] + torch.tensor([0.615, 0, 0]), atol=1e-4, rtol=0)
+    env.close()
+
+
+def test_gripper_target_persists_until_changed():
+    env = TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes", priority_levels=2)
+    env.reset(seed=0)
+    names = env.controllers
+    width = lambda: float(env.unwrapped.agent.robot.get_qpos()[0, -2:].sum())  # noqa: E731
+    assert width() > 0.07  # open at reset (the door set's default)
+    env.step(names.indices(["gripper(close)", "none"]))
+    for _ in range(3):
+        env.step(names.indices(["rot(z_ee->-z_obj)", "none"]))
+    assert width() < 0.01
+    env.reset(seed=1)
+    for _ in range(3):
+        env.step(names.indices(["rot(z_ee->-z_obj)", "none"]))
+    assert width() > 0.07
+    env.close()
+
+
+@pytest.mark.parametrize("levels", [1, 3])
+def test_sb3_check_env_passes(levels):
+    from stable_baselines3.common.env_checker import check_env
+
+    env = SB3Env(TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes", priority_levels=levels))
+    check_env(env, warn=True)
+    obs, info = env.reset(seed=0)
+    assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert isinstance(reward, float) and isinstance(terminated, bool) and isinstance(truncated, bool)
+    assert isinstance(info["tac_controllers"], tuple) and len(info["tac_controllers"]) == levels
+    env.close()
+
+
+def test_maniskill_vector_env_wraps_one_env_and_auto_resets():
+    from mani_skill.vector.wrappers.gymnasium import ManiSkillVectorEnv
+
+    vec = ManiSkillVectorEnv(TACWrapper(_make(max_episode_steps=4), "keypoints+axes"), auto_reset=True)
+    assert vec.single_action_space == gym.spaces.Discrete(14)
+    obs, _ = vec.reset(seed=0)
+    assert obs.shape == (1, vec.single_observation_space.shape[0])
+    action = torch.tensor([4])
+    _, _, _, truncated, info = vec.step(action)
+    assert not truncated.any()
+    obs, _, _, truncated, info = vec.step(action)
+    assert truncated.all() and "final_info" in info and "final_observation" in info
+    assert int(vec.unwrapped.elapsed_steps[0]) == 0  # reset by the vector env
+    assert obs.shape == (1, vec.single_observation_space.shape[0])
+    vec.close()
