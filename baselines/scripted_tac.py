@@ -19,8 +19,11 @@ Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
   error-axis attractor keeps the TCP centred in the null space of the press axis.
 * **block** (2 levels): with the TCP behind the block's near face, descend to the near top
   edge's height (``force(z_obj)@kp2`` with ``force(y_obj)@kp2``), then push toward the top
-  centre (``force(x_obj)@kp7``) with ``pos(err)@kp2`` holding the edge's height and lateral
-  position; with the TCP over the block, reach the edge along the error axis first.
+  centre with nothing else commanded (``force(x_obj)@kp7``): the axes it leaves free yield,
+  so the finger can ride up the tilting face instead of holding the block down by friction.
+  With the TCP over the block no Keypoints+Axes controller can take it behind the near face
+  (every target lies on the top surface): it reaches the edge along the error axis and pushes
+  with ``pos(err)@kp2`` holding the edge's height, which tumbles only small blocks.
 * **door** (4 levels): turn the EE so that it points along the lever toward the spindle with
   the fingers opening vertically (``rot(z_ee->-y_obj)``, ``rot(y_ee->z_obj)``) while rising
   and lining up with the lever near its tip (``force(z_obj)@kp3``, ``force(y_obj)@kp3``);
@@ -150,14 +153,15 @@ class BlockScript(Script):
         elif self.phase == "descend" and abs(r[2]) < 0.005 and abs(r[1]) < 0.01:
             self._goto("push")
         elif self.phase == "reach" and r.norm() < 0.015:
-            self._goto("push")
+            self._goto("push_held")
 
     def controllers(self, v):
         e, c = self.EDGE, self.CENTRE
         return {
             "descend": (f"force(z_obj)@kp{e}", f"force(y_obj)@kp{e}"),
             "reach": (f"pos(err)@kp{e}", "none"),
-            "push": (f"force(x_obj)@kp{c}", f"pos(err)@kp{e}"),
+            "push": (f"force(x_obj)@kp{c}", "none"),
+            "push_held": (f"force(x_obj)@kp{c}", f"pos(err)@kp{e}"),
         }[self.phase]
 
 
@@ -182,7 +186,7 @@ class DoorScript(Script):
         p = self.phase
         if p == "orient" and self._rot_error(v) < 0.1 and lined_up:
             self._goto("reach")
-        elif p == "reach" and r.norm() < 0.006:
+        elif p == "reach" and (r.norm() < 0.006 or (r.norm() < 0.015 and self.in_phase >= 8)):  # there, or as close as the lever lets it
             self._goto("turn" if latched else "close")
         elif p == "turn" and handle > self.TURNED:
             self._goto("close")

@@ -84,11 +84,17 @@ from tac_maniskill.keypoints_provider import (
     resolve_provider,
 )
 
-__all__ = ["TACWrapper", "SB3Env"]
+__all__ = ["TACWrapper", "SB3Env", "DEFAULT_ACTION_CONFIG"]
 
 ControllersArg = Union[str, ControllerSet, Sequence[Union[str, ControllerSpec]]]
 
 _PLAN_CACHE_SIZE = 512
+
+DEFAULT_ACTION_CONFIG = EEActionConfig(max_translation=0.03)
+"""The wrapper's ``pd_ee_delta_pose`` conversion: translation capped at 3 cm per control step
+(instead of 5 cm). Near the reach limit, 4–5 cm commands combined with a rotation made the CPU
+IK fail and freeze the arm for the rest of the episode (scripted door, complex handles: 8/15
+solved at 5 cm, 10/15 at 3 cm; button and simple door unchanged at 15/15)."""
 
 
 class _RobotFrame:
@@ -139,7 +145,8 @@ class TACWrapper(gym.Wrapper):
         hold_steps: control steps per policy step (>= 1).
         keypoint_refresh: None (the default schedule) or one of "reset", "policy_step",
             "control_step".
-        action_config: gains and caps of the ``pd_ee_delta_pose`` conversion.
+        action_config: gains and caps of the ``pd_ee_delta_pose`` conversion
+            (:data:`DEFAULT_ACTION_CONFIG`).
     """
 
     def __init__(
@@ -150,7 +157,7 @@ class TACWrapper(gym.Wrapper):
         priority_levels: int = 1,
         hold_steps: int = 2,
         keypoint_refresh: Optional[str] = None,
-        action_config: EEActionConfig = EEActionConfig(),
+        action_config: EEActionConfig = DEFAULT_ACTION_CONFIG,
     ):
         super().__init__(env)
         base = env.unwrapped

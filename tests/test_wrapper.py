@@ -9,9 +9,9 @@ import pytest
 import torch
 
 import tac_maniskill
-from tac_maniskill.controllers import EEActionConfig, ee_delta_to_action, tcp_pose_in_base
+from tac_maniskill.controllers import ee_delta_to_action, tcp_pose_in_base
 from tac_maniskill.keypoints_provider import GroundTruthKeypoints
-from tac_maniskill.wrapper import SB3Env, TACWrapper
+from tac_maniskill.wrapper import DEFAULT_ACTION_CONFIG, SB3Env, TACWrapper
 
 
 def _make(env_id="TAC-ButtonPress-v1", **kwargs):
@@ -182,7 +182,7 @@ def test_closed_loop_action_is_the_controller_output_through_ee_delta_to_action(
     env.step(env.controllers.index("pos(err)@kp0"))
     kp = env.targets.keypoints[:, 0]
     for p, a in zip(states, sent):  # recomputed from the current TCP every control step
-        expected = ee_delta_to_action(kp - p, torch.zeros(1, 3), env.controllers.default_gripper, EEActionConfig())
+        expected = ee_delta_to_action(kp - p, torch.zeros(1, 3), env.controllers.default_gripper, DEFAULT_ACTION_CONFIG)
         torch.testing.assert_close(a, expected, atol=1e-5, rtol=1e-4)
     assert not torch.allclose(sent[0], sent[1])
     env.close()

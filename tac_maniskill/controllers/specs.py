@@ -334,9 +334,6 @@ def candidate_axes(object_axes: torch.Tensor) -> torch.Tensor:
     return torch.cat([eye, object_axes.transpose(1, 2)], dim=1)
 
 
-_TRANSLATING = ("pos_err", "pos_axis", "force", "force_kp", "curl")
-
-
 class _Group:
     """The items of one priority level that use one law, with their gathered parameters.
 
@@ -387,6 +384,9 @@ class _Group:
         a = targets.axes[self.rows, self.slot]
         return a if (self.uniform and self.sign == 1.0) else a * self.sign
 
+    def _scaled(self, d: torch.Tensor, gain) -> torch.Tensor:
+        return d if (self.uniform and gain == 1.0) else d * gain
+
     def evaluate(self, state: EEState, targets: Targets) -> tuple[torch.Tensor, torch.Tensor]:
         """(δx or δR, axis) for the group's items: (n, 3) each. For rotations the axis is
         unused (the composition takes the normalised δR)."""
@@ -394,15 +394,15 @@ class _Group:
         if v == "rot":
             R = state.rotation[rows]
             ee = self.ee_axis.expand(R.shape[0], 3) if self.ee_axis.shape[0] == 1 else self.ee_axis
-            d = rotation_alignment(R, ee, self._axis(targets))
-            return (d if (self.uniform and self.k_r == 1.0) else d * self.k_r), d
+            d = self._scaled(rotation_alignment(R, ee, self._axis(targets)), self.k_r)
+            return d, d
         x = state.position[rows]
         if v == "pos_err":
             d, axis = position_attractor(x, self._target(targets), None)
-            return d * self.k_p, axis
+            return self._scaled(d, self.k_p), axis
         if v == "pos_axis":
             d, axis = position_attractor(x, self._target(targets), self._axis(targets))
-            return d * self.k_p, axis
+            return self._scaled(d, self.k_p), axis
         if v == "curl":
             return curl_attractor(x, self._target(targets), self._axis(targets), self.speed)
         u = self._axis(targets)
