@@ -204,7 +204,13 @@ class TACWrapper(gym.Wrapper):
             self.single_action_space = spaces.Discrete(n)
         else:
             self.single_action_space = spaces.MultiDiscrete([n] + [n + 1] * (self.priority_levels - 1))
-        self.action_space = self.single_action_space if self.num_envs == 1 else batch_space(self.single_action_space, self.num_envs)
+        if self.num_envs == 1:
+            self.action_space = self.single_action_space
+        else:  # gymnasium's batch_space turns a MultiDiscrete into an integer Box
+            if self.priority_levels == 1:
+                self.action_space = spaces.MultiDiscrete([n] * self.num_envs)
+            else:
+                self.action_space = spaces.MultiDiscrete(np.tile(self.single_action_space.nvec, (self.num_envs, 1)))
         self.single_observation_space = self._extend_space(base.single_observation_space)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
 

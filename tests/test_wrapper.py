@@ -286,3 +286,95 @@ def test_maniskill_vector_env_wraps_one_env_and_auto_resets():
     assert int(vec.unwrapped.elapsed_steps[0]) == 0  # reset by the vector env
     assert obs.shape == (1, vec.single_observation_space.shape[0])
     vec.close()
+
+
+def test_dict_observations_get_the_target_arrays_under_extra():
+    env = TACWrapper(gym.make("TAC-ButtonPress-v1", obs_mode="state_dict", split="test", variation=0), "keypoints+axes")
+    obs, _ = env.reset(seed=0)
+    assert obs["extra"]["tac_keypoints"].shape == (1, 2, 3) and obs["extra"]["tac_object_axes"].shape == (1, 3, 3)
+    assert env.single_observation_space["extra"]["tac_keypoints"].shape == (2, 3)
+    obs, *_ = env.step(0)
+    assert set(obs["extra"]) >= {"tac_keypoints", "tac_object_axes", "tcp_pose"}
+    env.close()
+
+
+class _FakeBatchedTask(gym.Env):
+    """A stand-in for a GPU-batched TAC task (physx_cpu runs one env per process): three envs
+    whose TCP moves by the commanded translation; env 1 succeeds at its 3rd control step."""
+
+    TASK = "button_press"
+    control_mode = "pd_ee_delta_pose"
+    keypoint_names = ["button_center", "button_rim"]
+
+    def __init__(self, n=3):
+        from types import SimpleNamespace
+
+        from mani_skill.utils.structs import Pose
+
+        self._Pose = Pose
+        self.num_envs, self.device = n, torch.device("cpu")
+        self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, (4,), np.float32)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, (n, 4), np.float32)
+        self.action_space = gym.spaces.Box(-1, 1, (n, 7), np.float32)
+        root = Pose.create_from_pq(p=torch.tensor([[-0.615, 0.0, 0.0]]).repeat(n, 1))
+        self.agent = SimpleNamespace(tcp=SimpleNamespace(pose=None), robot=SimpleNamespace(root=SimpleNamespace(pose=root)))
+        self.actions = []
+        self._init_raw_obs = None
+        self.reset()
+
+    def _set_tcp(self, p):
+        self.tcp = p
+        self.agent.tcp.pose = self._Pose.create_from_pq(p=p, q=torch.tensor([[0.0, 1.0, 0.0, 0.0]]).repeat(self.num_envs, 1))
+
+    def _obs(self):
+        return torch.cat([self.tcp, self.elapsed_steps[:, None].float()], dim=1)
+
+    def reset(self, *, seed=None, options=None):
+        self._set_tcp(torch.zeros(self.num_envs, 3) + torch.tensor([0.0, 0.0, 0.2]))
+        self.elapsed_steps = torch.zeros(self.num_envs, dtype=torch.int32)
+        return self._obs(), {}
+
+    def semantic_keypoints(self):
+        return torch.tensor([[0.05, 0.0, 0.1], [0.0, 0.05, 0.1]]).repeat(self.num_envs, 1, 1)
+
+    def object_axes(self):
+        return torch.eye(3).repeat(self.num_envs, 1, 1)
+
+    def ee_contact_force(self):
+        return torch.zeros(self.num_envs, 3)
+
+    def step(self, action):
+        self.actions.append(action.clone())
+        self._set_tcp(self.tcp + 0.04 * action[:, :3])
+        self.elapsed_steps += 1
+        success = (torch.arange(self.num_envs) == 1) & (self.elapsed_steps >= 3)
+        reward = torch.ones(self.num_envs)
+        return self._obs(), reward, success, torch.zeros(self.num_envs, dtype=torch.bool), {"success": success}
+
+
+def test_batched_envs_take_per_env_controllers_and_stop_finished_envs_inside_a_hold():
+    fake = _FakeBatchedTask()
+    env = TACWrapper(fake, "keypoints+axes", hold_steps=2)
+    assert env.action_space == gym.spaces.MultiDiscrete([14, 14, 14])
+    env.reset()
+    s = env.controllers
+    idx = s.indices(["pos(err)@kp0", "pos(err)@kp1", "force(-z_obj)"])
+    obs, reward, terminated, truncated, info = env.step(np.array(idx))
+    assert info["tac_controllers"] == [("pos(err)@kp0",), ("pos(err)@kp1",), ("force(-z_obj)",)]
+    first = fake.actions[0]
+    assert first[0, 0] > 0 and first[1, 1] > 0 and first[2, 2] < 0  # each env its own controller
+    assert not terminated.any() and reward.tolist() == [2.0, 2.0, 2.0]
+    obs, reward, terminated, truncated, info = env.step(torch.tensor(idx))
+    # env 1 succeeded at its 3rd control step: its obs, reward and flags stop there
+    assert terminated.tolist() == [False, True, False]
+    assert reward.tolist() == [2.0, 1.0, 2.0]
+    assert obs[:, 3].tolist() == [4.0, 3.0, 4.0]
+    assert info["success"].tolist() == [False, True, False]
+    with pytest.raises(ValueError, match=re.escape("allowed shapes [(3,), (3, 1)]")):
+        env.step(0)
+    env2 = TACWrapper(_FakeBatchedTask(), "keypoints+axes", priority_levels=2)
+    assert env2.action_space == gym.spaces.MultiDiscrete([[14, 15]] * 3)
+    env2.reset()
+    env2.step(np.array([[0, 14], [1, 0], [2, 14]]))
+    with pytest.raises(ValueError, match="allowed shapes"):
+        env2.step(np.array([0, 14]))
