@@ -152,10 +152,10 @@ def _manual_controllers(task: str, g: Gains) -> list[ControllerSpec]:
     return [
         _gripper(GRIPPER_OPEN),
         _gripper(GRIPPER_CLOSED),
-        _pos(1, None, g),  # reach the middle of the lever
-        _pos(1, W["z"], g),  # in height only
-        _rot(E["y"], O["x"], g),  # fingers open along the door normal (they straddle the lever)
-        _rot(E["z"], -O["z"], g),  # EE pointing down the handle's z (follows the lever as it turns)
+        _pos(3, None, g),  # reach the lever near its tip (handle_top)
+        _force(O["z"], g, kp=3),  # rise to the lever's height
+        _rot(E["z"], -O["y"], g),  # point along the lever toward the spindle ...
+        _rot(E["y"], O["z"], g),  # ... with the fingers opening across it (they take it from the side)
         _curl(0, -O["x"], g),  # turn the lever tip down about the spindle
         _force(-O["x"], g),  # pull the door toward the robot
     ]
