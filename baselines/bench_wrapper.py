@@ -12,7 +12,9 @@ same seed is run three ways, interleaved so that machine noise hits all alike:
   difference is the wrapper alone.
 
 Reported per task: median over rounds of milliseconds per control step, ``ratio`` =
-wrapper / direct (the goal is <= 1.10) and ``ratio_replay`` = wrapper / replay.
+wrapper / direct (the goal is <= 1.10) and ``ratio_replay`` = wrapper / replay, plus the
+same two ratios of the fastest round of each (``*_min``), which are less sensitive to other
+processes competing for the CPU.
 
     python baselines/bench_wrapper.py --out results/bench_wrapper.json
 """
@@ -20,6 +22,7 @@ wrapper / direct (the goal is <= 1.10) and ``ratio_replay`` = wrapper / replay.
 from __future__ import annotations
 
 import json
+import os
 import platform
 import statistics
 import time
@@ -138,6 +141,8 @@ def main(args: Args) -> dict:
             "direct_ms": round(d_ms, 3),
             "replay_ms": round(r_ms, 3),
             "ratio_replay": round(w_ms / r_ms, 3),
+            "ratio_min": round(min(t["wrapper"]) / min(t["direct"]), 3),
+            "ratio_replay_min": round(min(t["wrapper"]) / min(t["replay"]), 3),
         }
     result["config"] = {
         "rounds": args.rounds,
@@ -147,11 +152,16 @@ def main(args: Args) -> dict:
         "controllers": "keypoints+axes",
         "torch_threads": torch.get_num_threads(),
         "machine": platform.processor() or platform.machine(),
+        "load_average_1min": round(os.getloadavg()[0], 2),
     }
-    print(f"{'env id':22s} {'wrapper ms':>10s} {'direct ms':>10s} {'replay ms':>10s} {'ratio':>7s} {'vs replay':>9s}")
+    print(f"{'env id':22s} {'wrapper ms':>10s} {'direct ms':>10s} {'replay ms':>10s} {'ratio':>7s} {'vs replay':>9s} {'ratio min':>9s} {'replay min':>10s}")
     for env_id in args.env_ids:
         r = result[env_id]
-        print(f"{env_id:22s} {r['wrapper_ms']:10.3f} {r['direct_ms']:10.3f} {r['replay_ms']:10.3f} {r['ratio']:7.3f} {r['ratio_replay']:9.3f}")
+        print(
+            f"{env_id:22s} {r['wrapper_ms']:10.3f} {r['direct_ms']:10.3f} {r['replay_ms']:10.3f} {r['ratio']:7.3f} "
+            f"{r['ratio_replay']:9.3f} {r['ratio_min']:9.3f} {r['ratio_replay_min']:10.3f}"
+        )
+    print(f"(load average {result['config']['load_average_1min']} on {os.cpu_count()} CPUs)")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     return result
