@@ -51,6 +51,7 @@ from tqdm import tqdm
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from tac_maniskill.controllers import tcp_pose_in_base
 from tac_maniskill.wrapper import TACWrapper
+from tac_maniskill.training import EPISODE_POLICY_STEPS
 
 TASK_OF_ENV = {
     "TAC-ButtonPress-v1": "button_press",
@@ -76,7 +77,7 @@ class Args:
     seed: int = 0
     hold_steps: int = 2
     max_episode_steps: Optional[int] = None
-    """control-step limit (default: the env's registered limit)"""
+    """control-step limit (default: the paper's episode, EPISODE_POLICY_STEPS × hold_steps)"""
 
 
 class _View:
@@ -221,8 +222,8 @@ def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
     kwargs = dict(obs_mode="state", split=args.split, variation=variation)
     if args.handle_family is not None:
         kwargs["handle_family"] = args.handle_family
-    if args.max_episode_steps is not None:
-        kwargs["max_episode_steps"] = args.max_episode_steps
+    # the paper's episode: 120 policy steps (door 240), as in training
+    kwargs["max_episode_steps"] = args.max_episode_steps or EPISODE_POLICY_STEPS[args.env_id] * args.hold_steps
     if render:
         kwargs["render_mode"] = "rgb_array"
         kwargs["human_render_camera_configs"] = dict(width=args.video_size, height=args.video_size)

@@ -124,9 +124,12 @@ def env_factory(**kwargs) -> Callable[[], gym.Env]:
     """A picklable thunk for SB3's vector envs."""
 
     def thunk():
+        import torch
         from stable_baselines3.common.monitor import Monitor
 
         import tac_maniskill  # noqa: F401  (registers the tasks in a subprocess)
+
+        torch.set_num_threads(1)  # one sim per process: intra-op threads only oversubscribe the cores
 
         return Monitor(make_policy_env(**kwargs), info_keywords=("success",))
 

@@ -51,6 +51,9 @@ class TACBaseEnv(BaseEnv):
     CAMERA_EYE: ClassVar[tuple[float, float, float]] = (-0.3, 0.0, 0.6)
     CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (0.1, 0.0, 0.1)
     CAMERA_FOV: ClassVar[float] = 1.0  #: rad, vertical
+    #: Panda arm joint positions at reset (7, rad) when a task needs other than the table scene's
+    #: rest pose; the same ``robot_init_qpos_noise`` is added.
+    ROBOT_REST_QPOS: ClassVar[tuple[float, ...] | None] = None
     HUMAN_CAMERA_EYE: ClassVar[tuple[float, float, float]] = (-0.2, -0.7, 0.7)
     HUMAN_CAMERA_TARGET: ClassVar[tuple[float, float, float]] = (0.05, 0.0, 0.2)
 
@@ -146,6 +149,11 @@ class TACBaseEnv(BaseEnv):
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
             self.table_scene.initialize(env_idx)
+            if self.ROBOT_REST_QPOS is not None:
+                qpos = self.agent.robot.get_qpos()[env_idx].clone()
+                arm = torch.tensor(self.ROBOT_REST_QPOS, dtype=qpos.dtype)
+                qpos[:, :7] = arm + torch.randn(len(env_idx), 7) * self.robot_init_qpos_noise
+                self.agent.reset(qpos)
             self._initialize_object(env_idx, options)
         self._prev_measures = None
 

@@ -38,6 +38,8 @@ SUCCESS_ANGLE = float(np.deg2rad(15.0))  #: rad
 class BlockTumbleEnv(TACBaseEnv):
     TASK = "block_tumble"
     REWARD_TERMS = ("distance", "orientation", "success", "time")
+    # arm drawn back so the hand starts behind and above every block (TCP near x = -0.10, z = 0.24)
+    ROBOT_REST_QPOS = (0.0, 0.0, 0.0, -2.3, 0.0, 2.3, float(np.pi / 4))
     CAMERA_EYE = (0.12, -0.38, 0.34)
     CAMERA_TARGET = (0.09, 0.0, 0.07)
 
