@@ -37,7 +37,7 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401
 from tac_maniskill.keypoints.axes import AXES_METHODS, axes_angle_error_deg, estimate_axes_from_camera
-from tac_maniskill.keypoints.descriptor_net import descriptor_to_rgb
+from tac_maniskill.keypoints.descriptor_net import descriptor_colour_basis, descriptor_to_rgb
 from tac_maniskill.keypoints.descriptor_provider import DescriptorKeypoints
 from tac_maniskill.keypoints.geometry import backproject, camera_to_world, pixel_centres
 
@@ -106,6 +106,7 @@ def bench_group(label: str, args: Args):
     pix_err = []
     samples = []
     ref_axes = torch.as_tensor(provider.reference.object_axes, dtype=torch.float32) if provider.reference.object_axes is not None else None
+    colour_basis = descriptor_colour_basis(provider.reference_descriptor_image, _reference_object_mask(provider))
     bar = tqdm(total=args.variations * args.seeds, desc=label, unit="img", leave=False)
     for v in range(args.variations):
         env = gym.make(env_id, obs_mode="rgb+depth+segmentation", split="test", variation=v, **kwargs)
@@ -132,7 +133,7 @@ def bench_group(label: str, args: Args):
                 axes_err[m].append(axes_angle_error_deg(est, true_axes)[0].numpy())
             if len(samples) < args.n_figure_images and s == 0:
                 samples.append({"rgb": cam["rgb"][0].numpy(), "found": res.pixels[0].numpy(), "best": o_pix, "err": e,
-                                "desc": descriptor_to_rgb(provider.last_descriptors[0], cam["mask"][0]), "variation": v})
+                                "desc": descriptor_to_rgb(provider.last_descriptors[0], cam["mask"][0], colour_basis), "variation": v})
             bar.update(1)
         env.close()
     bar.close()
@@ -158,6 +159,22 @@ def bench_group(label: str, args: Args):
     return out, samples, provider
 
 
+def _reference_object_mask(provider: DescriptorKeypoints) -> torch.Tensor | None:
+    """The reference image's object mask, re-rendered from the annotation's provenance
+    (None when the annotation does not say where the image came from)."""
+    a = provider.reference.annotation
+    if "env_id" not in a:
+        return None
+    if not hasattr(provider, "_ref_mask"):
+        env = gym.make(a["env_id"], obs_mode="state", split=a.get("split", "train"), variation=a["variation"], **a.get("env_kwargs", {}))
+        env.reset(seed=a["reset_seed"])
+        from tac_maniskill.keypoints.capture import render_camera
+
+        provider._ref_mask = render_camera(env.unwrapped)["mask"][0]
+        env.close()
+    return provider._ref_mask
+
+
 def figure(label: str, provider: DescriptorKeypoints, samples: list[dict], path: Path) -> None:
     import matplotlib
 
@@ -171,8 +188,8 @@ def figure(label: str, provider: DescriptorKeypoints, samples: list[dict], path:
     axs[0, 0].imshow(ref.image)
     axs[0, 0].scatter(ref.pixels[:, 0], ref.pixels[:, 1], c=colors, s=18, edgecolors="white", linewidths=0.5)
     axs[0, 0].set_title("reference", fontsize=8)
-    mask_ref = None
-    axs[1, 0].imshow(descriptor_to_rgb(provider.reference_descriptor_image, mask_ref))
+    mask_ref = _reference_object_mask(provider)
+    axs[1, 0].imshow(descriptor_to_rgb(provider.reference_descriptor_image, mask_ref, descriptor_colour_basis(provider.reference_descriptor_image, mask_ref)))
     axs[1, 0].set_title("reference descriptors", fontsize=7)
     for j, s in enumerate(samples, start=1):
         axs[0, j].imshow(s["rgb"])

@@ -19,7 +19,9 @@ Runs in the background and survives interruption::
 
 Defaults (chosen to train in ~15-25 minutes on one CPU thread at 128x128): 3000 iterations of
 4 image pairs, 1000 matches per pair with one masked, one background and one *local*
-non-match each (local: 4-16 px from the true match), margin 0.5 (reference), width 16, Adam lr
+non-match each (local: 4-16 px from the true match), half the match candidates drawn from the
+family's small keypoint part (``FamilySpec.focus_links``: the door handle, the button cap;
+uniform over the object they get ~1% of the matches), margin 0.5 (reference), width 16, Adam lr
 1e-3 with cosine decay to 1e-5 (the reference uses 1e-4 for ~3500 iterations on a GPU; at that
 rate this budget does not converge), weight decay 1e-4, and D = 8. The reference uses D = 3
 (``--descriptor-dim 3 --local-per-match 0`` gives that setting): on the button family, D = 3
@@ -66,6 +68,7 @@ class Args:
     local_per_match: int = 1  #: local non-matches per match (ring of local_min..local_max px around the true match)
     local_min: float = 4.0
     local_max: float = 16.0
+    focus_fraction: float = 0.5  #: share of match candidates drawn from the family's focus links (door handle, button cap)
     lr: float = 1e-3
     min_lr: float = 1e-5
     weight_decay: float = 1e-4
@@ -80,10 +83,14 @@ class Args:
 class MultiViewData:
     """All captured scenes of a family in memory (as torch tensors)."""
 
-    def __init__(self, folder: Path):
+    def __init__(self, folder: Path, focus_links: tuple[str, ...] | None = None):
         self.scenes = []
         for path in list_scenes(folder):
             d = load_scene(path)
+            focus = None
+            if focus_links:
+                ids = [int(i) for n, i in zip(d["link_names"], d["link_ids"]) if str(n) in focus_links]
+                focus = torch.from_numpy(np.isin(d["segmentation"], ids))
             self.scenes.append({
                 "rgb": torch.from_numpy(d["rgb"]),
                 "depth": torch.from_numpy(d["depth"]),
@@ -91,6 +98,7 @@ class MultiViewData:
                 "K": torch.from_numpy(d["K"]),
                 "E": torch.from_numpy(d["E"]),
                 "keypoints": torch.from_numpy(d["keypoints"]),
+                "focus": focus,
             })
         self.n_views = sum(len(s["rgb"]) for s in self.scenes)
 
@@ -106,7 +114,8 @@ def sample_batch(data: MultiViewData, args: Args, rng: np.random.Generator, gen:
         s, a, b = data.pair(rng)
         ps = sample_pair_pixels(s["depth"][a], s["mask"][a], s["K"][a], s["E"][a], s["depth"][b], s["mask"][b], s["K"][b], s["E"][b],
                                 args.n_matches, args.masked_per_match, args.background_per_match, args.nonmatch_min_pixels, gen,
-                                args.local_per_match, (args.local_min, args.local_max))
+                                args.local_per_match, (args.local_min, args.local_max),
+                                None if s["focus"] is None else s["focus"][a], args.focus_fraction)
         if ps.n_matches < 50:
             continue  # views that barely overlap
         images += [s["rgb"][a], s["rgb"][b]]
@@ -172,7 +181,9 @@ def main(args: Args) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     state_path = run_dir / "train_state.pt"
 
-    data = MultiViewData(data_dir)
+    from tac_maniskill.keypoints.capture import FAMILIES
+
+    data = MultiViewData(data_dir, FAMILIES[args.family].focus_links)
     try:
         from tac_maniskill.keypoints.reference import load_reference
 

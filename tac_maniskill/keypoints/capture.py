@@ -63,10 +63,11 @@ class FamilySpec:
     distance_scale: tuple[float, float] = (0.6, 1.25)
     target_jitter: float = 0.03
     mask_links: tuple[str, ...] | None = None  #: object links in the mask (None: all)
+    focus_links: tuple[str, ...] | None = None  #: small parts the keypoints are on: training oversamples their matches
 
 
 FAMILIES: dict[str, FamilySpec] = {
-    "button": FamilySpec("button", "button_press", "TAC-ButtonPress-v1", azimuth_range=(-150.0, -20.0)),
+    "button": FamilySpec("button", "button_press", "TAC-ButtonPress-v1", azimuth_range=(-150.0, -20.0), focus_links=("button",)),
     "block": FamilySpec("block", "block_tumble", "TAC-BlockTumble-v1", azimuth_range=(-150.0, -20.0)),
     "door": FamilySpec(
         "door",
@@ -78,6 +79,7 @@ FAMILIES: dict[str, FamilySpec] = {
         elevation_range=(10.0, 65.0),
         distance_scale=(0.55, 1.2),
         target_jitter=0.04,
+        focus_links=("handle",),
     ),
 }
 _ENV_FAMILY = {spec.env_id: name for name, spec in FAMILIES.items()}

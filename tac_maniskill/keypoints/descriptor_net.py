@@ -143,24 +143,35 @@ def load_checkpoint(path: Path, family: str | None = None, descriptor_dim: int |
     return net, ckpt
 
 
-def descriptor_to_rgb(desc: torch.Tensor, mask: torch.Tensor | None = None) -> "np.ndarray":
+def descriptor_to_rgb(desc: torch.Tensor, mask: torch.Tensor | None = None, basis: dict | None = None) -> "np.ndarray":
     """False-colour image (H, W, 3) uint8 of a descriptor image (D, H, W): the first three
     principal components (D > 3) or the channels themselves, each stretched to its 1st-99th
-    percentile over the image (or over ``mask``); pixels outside ``mask`` are dimmed."""
+    percentile over the image (or over ``mask``); pixels outside ``mask`` are dimmed.
+    ``basis`` (from ``descriptor_colour_basis``) fixes the projection and the ranges, so that
+    several images share one colour code."""
     import numpy as np
 
     d, h, w = desc.shape
     x = desc.detach().float().reshape(d, -1).T  # (HW, D)
     sel = mask.reshape(-1).bool() if mask is not None and mask.any() else torch.ones(len(x), dtype=torch.bool)
-    if d > 3:
-        mu = x[sel].mean(0)
-        _, _, v = torch.pca_lowrank(x[sel] - mu, q=3, center=False)
-        x = (x - mu) @ v[:, :3]
-    elif d < 3:
-        x = torch.cat([x, x.new_zeros(len(x), 3 - d)], dim=1)
-    lo = torch.quantile(x[sel], 0.01, dim=0)
-    hi = torch.quantile(x[sel], 0.99, dim=0)
-    img = ((x - lo) / (hi - lo).clamp_min(1e-6)).clamp(0, 1)
+    b = basis or descriptor_colour_basis(desc, mask)
+    x = (x - b["mean"]) @ b["proj"]
+    img = ((x - b["lo"]) / (b["hi"] - b["lo"]).clamp_min(1e-6)).clamp(0, 1)
     if mask is not None:
         img = torch.where(sel[:, None], img, img * 0.25)
     return (img.reshape(h, w, 3).numpy() * 255).astype(np.uint8)
+
+
+def descriptor_colour_basis(desc: torch.Tensor, mask: torch.Tensor | None = None) -> dict:
+    """The colour projection of ``descriptor_to_rgb`` computed on one descriptor image."""
+    d = desc.shape[0]
+    x = desc.detach().float().reshape(d, -1).T
+    sel = mask.reshape(-1).bool() if mask is not None and mask.any() else torch.ones(len(x), dtype=torch.bool)
+    mu = x[sel].mean(0)
+    if d > 3:
+        _, _, v = torch.pca_lowrank(x[sel] - mu, q=3, center=False)
+        proj = v[:, :3]
+    else:
+        proj = torch.eye(d, 3)
+    y = (x[sel] - mu) @ proj
+    return {"mean": mu, "proj": proj, "lo": torch.quantile(y, 0.01, dim=0), "hi": torch.quantile(y, 0.99, dim=0)}

@@ -68,16 +68,27 @@ def sample_pair_pixels(
     generator: torch.Generator | None = None,
     local_per_match: int = 0,
     local_radius: tuple[float, float] = (4.0, 16.0),
+    focus_a: torch.Tensor | None = None,
+    focus_fraction: float = 0.0,
 ) -> PairSamples:
     """Sample matches (object pixels of a seen in b), masked and background non-matches.
     ``depth_*`` (H, W) metres, ``mask_*`` (H, W) bool object masks. Fewer than ``n_matches``
-    come back when fewer object pixels of a are visible in b (possibly none)."""
+    come back when fewer object pixels of a are visible in b (possibly none). With ``focus_a``
+    (H, W) bool (a small part of the object, e.g. the door handle) about ``focus_fraction`` of
+    the candidate matches are drawn from it (when it is visible), the rest from the object."""
     g = generator
     obj_a = _nonzero_uv(mask_a)
     empty = torch.zeros(0, 2, dtype=torch.long)
     if len(obj_a) == 0:
         return PairSamples(empty, empty, empty, empty, empty, empty)
-    cand = obj_a[torch.randint(len(obj_a), (min(3 * n_matches, 4 * len(obj_a)),), generator=g)]
+    n_cand = min(3 * n_matches, 4 * len(obj_a))
+    cand = obj_a[torch.randint(len(obj_a), (n_cand,), generator=g)]
+    if focus_a is not None and focus_fraction > 0:
+        foc = _nonzero_uv(focus_a & mask_a)
+        n_f = int(round(focus_fraction * n_cand))
+        if len(foc) and n_f:
+            cand = torch.cat([foc[torch.randint(len(foc), (n_f,), generator=g)], cand[: n_cand - n_f]])
+            cand = cand[torch.randperm(len(cand), generator=g)]
     corr = find_correspondences(cand, depth_a, K_a, E_a, depth_b, K_b, E_b)
     pa, pb = corr.matches()
     on_b = mask_b[pb[:, 1], pb[:, 0]]  # the match must land on the object in b too
