@@ -25,6 +25,10 @@ METHODS = ("ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes")
 ENV_IDS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1")
 EPISODE_POLICY_STEPS = {"TAC-ButtonPress-v1": 120, "TAC-BlockTumble-v1": 120, "TAC-DoorOpen-v1": 240}
 HOLD_STEPS = 2  #: control steps per policy step (policy 10 Hz, control 20 Hz)
+#: Training envs draw a new variation every this many resets (a rebuild costs ~0.1–0.6 s, most
+#: of it ManiSkill's gc.collect, which dominates when a good policy finishes episodes quickly);
+#: every reset still draws a new pose. Evaluation fixes the variation.
+TRAIN_RECONFIGURE_EVERY = 8
 METHOD_CONTROLLERS = {"tac_manual": "manual", "tac_keypoints": "keypoints", "tac_keypoints_axes": "keypoints+axes"}
 
 
@@ -104,6 +108,8 @@ def make_policy_env(
         max_episode_steps=EPISODE_POLICY_STEPS[env_id] * hold_steps,
         render_mode=render_mode,
     )
+    if variation is None:
+        kwargs["reconfiguration_freq"] = TRAIN_RECONFIGURE_EVERY
     if handle_family is not None:
         if env_id != "TAC-DoorOpen-v1":
             raise ValueError(f"handle_family is only for TAC-DoorOpen-v1, not {env_id}")
