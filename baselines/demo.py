@@ -1,6 +1,9 @@
 """The main job (``make demo``): generate held-out objects, roll out every task on them, and
 write what a person would look at.
 
+Until trained policies ship, the rollouts are the scripted TAC solvers (``scripted_tac.py``:
+named Keypoints+Axes controllers, ground-truth keypoints, through TACWrapper).
+
 Outputs under ``--out``:
 - ``objects.png``: a contact sheet of the generated held-out objects with their semantic keypoints;
 - ``<env id>.mp4``: one rollout video per task;
@@ -12,20 +15,21 @@ Outputs under ``--out``:
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import gymnasium as gym
-import imageio
 import numpy as np
-import torch
 import tyro
 from tqdm import tqdm
 
-import tac_maniskill  # noqa: F401
-from tac_maniskill import assets
-from tac_maniskill.assets.preview import render_preview
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import scripted_tac  # noqa: E402
+
+import tac_maniskill  # noqa: F401,E402
+from tac_maniskill import assets  # noqa: E402
+from tac_maniskill.assets.preview import render_preview  # noqa: E402
 
 TASKS = {"TAC-ButtonPress-v1": ("button_press", "default"), "TAC-BlockTumble-v1": ("block_tumble", "default"), "TAC-DoorOpen-v1": ("door_open", "simple")}
 
@@ -38,25 +42,13 @@ class Args:
     seed: int = 0
 
 
-def random_policy(env, obs):
-    return torch.as_tensor(env.action_space.sample(), dtype=torch.float32) * 0.3
-
-
-def rollout(env_id: str, variation: int, seed: int, frames: list | None) -> dict:
-    env = gym.make(env_id, obs_mode="state", split="test", variation=variation, render_mode="rgb_array")
-    env.action_space.seed(seed)
-    obs, info = env.reset(seed=seed)
-    success, steps = False, 0
-    while True:
-        steps += 1
-        obs, reward, terminated, truncated, info = env.step(random_policy(env, obs))
-        if frames is not None and steps % 2 == 0:
-            frames.append(env.render()[0].cpu().numpy())
-        success = success or bool(info["success"].item())
-        if terminated.item() or truncated.item():
-            break
+def rollout(env_id: str, variation: int, seed: int, video: Path | None) -> dict:
+    sargs = scripted_tac.Args(env_id=env_id, split="test", seed=seed)
+    env = scripted_tac.make_env(sargs, variation, render=video is not None)
+    script = scripted_tac.SCRIPTS[scripted_tac.TASK_OF_ENV[env_id]]()
+    result = scripted_tac.run_episode(env, script, seed=seed + variation, video=video)
     env.close()
-    return {"variation": variation, "success": success, "steps": steps}
+    return {"variation": variation, **result}
 
 
 def main(args: Args) -> dict:
@@ -69,10 +61,9 @@ def main(args: Args) -> dict:
     render_preview([s for s, _ in specs], [t for _, t in specs], args.out / "objects.png", ncols=len(args.variations))
     summary = {}
     for env_id in tqdm(TASKS, desc="tasks"):
-        frames: list = []
-        results = [rollout(env_id, v, args.seed, frames if i == 0 else None) for i, v in enumerate(args.variations)]
-        imageio.mimsave(args.out / f"{env_id}.mp4", frames, fps=10)
-        summary[env_id] = {"policy": "random", "success_rate": float(np.mean([r["success"] for r in results])), "results": results}
+        results = [rollout(env_id, v, args.seed, args.out / f"{env_id}.mp4" if i == 0 else None) for i, v in enumerate(args.variations)]
+        summary[env_id] = {"policy": "scripted TAC (keypoints+axes, ground-truth keypoints)",
+                           "success_rate": float(np.mean([r["success"] for r in results])), "results": results}
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     lines = ["| env id | policy | success | variations |", "|---|---|---|---|"]
     for env_id, s in summary.items():
