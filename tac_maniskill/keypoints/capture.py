@@ -64,6 +64,7 @@ class FamilySpec:
     target_jitter: float = 0.03
     mask_links: tuple[str, ...] | None = None  #: object links in the mask (None: all)
     focus_links: tuple[str, ...] | None = None  #: small parts the keypoints are on: training oversamples their matches
+    axes_method: str = "gravity_minrect"  #: default estimator of the object axes from the point cloud (``axes.AXES_METHODS``)
 
 
 FAMILIES: dict[str, FamilySpec] = {
@@ -80,6 +81,7 @@ FAMILIES: dict[str, FamilySpec] = {
         distance_scale=(0.55, 1.2),
         target_jitter=0.04,
         focus_links=("handle",),
+        axes_method="gravity_pca",  # the panel's footprint is a thin line: its principal axis is exact
     ),
 }
 _ENV_FAMILY = {spec.env_id: name for name, spec in FAMILIES.items()}

@@ -81,6 +81,8 @@ class DescriptorKeypoints:
         max_distance: matches with a larger descriptor distance are flagged not valid (None: off).
         on_invalid: "raise" (``KeypointNotFoundError``) or "nan" (NaN points, see ``last``).
         axes: "state" (the env's object axes) or "estimate" (from the segmented point cloud).
+        axes_method: the estimator for ``axes="estimate"`` (``axes.AXES_METHODS``); None: the
+            family's (``FamilySpec.axes_method``: door "gravity_pca", others "gravity_minrect").
         surface_offset: add each reference keypoint's annotated offset from the surface point
             at its pixel to the semantic point (``surface_offset_object`` in the reference JSON,
             object frame), rotated by this provider's object axes. Off by default (the paper
@@ -103,7 +105,7 @@ class DescriptorKeypoints:
         max_distance: float | None = None,
         on_invalid: str = "raise",
         axes: str = "state",
-        axes_method: str = "gravity_minrect",
+        axes_method: str | None = None,
         surface_offset: bool = False,
         threads: int | None = None,
     ):
@@ -115,6 +117,10 @@ class DescriptorKeypoints:
             raise ValueError(f"axes must be 'state' or 'estimate', got {axes!r}")
         if topk < 1:
             raise ValueError(f"topk must be >= 1, got {topk}")
+        from tac_maniskill.keypoints.axes import AXES_METHODS
+
+        if axes_method is not None and axes_method not in AXES_METHODS:
+            raise ValueError(f"axes_method must be None or one of {AXES_METHODS}, got {axes_method!r}")
         self.family = family
         self.checkpoint = checkpoint
         self.camera = camera
@@ -323,7 +329,8 @@ class DescriptorKeypoints:
         self._ensure_loaded(env)
         cam = self.images(env, obs)[0]
         ref_axes = None if self.reference.object_axes is None else torch.as_tensor(self.reference.object_axes, dtype=torch.float32)
-        out = estimate_axes_from_camera(cam, method=self.axes_method, reference_axes=ref_axes)
+        method = self.axes_method or FAMILIES[self.family].axes_method
+        out = estimate_axes_from_camera(cam, method=method, reference_axes=ref_axes)
         return out.to(getattr(env, "device", torch.device("cpu")))
 
     def __repr__(self) -> str:
