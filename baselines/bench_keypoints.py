@@ -61,8 +61,8 @@ class Args:
     checkpoint_dir: Path | None = None  #: default assets/descriptors
     reference_root: Path | None = None  #: default assets (reference in <root>/<family>/)
     topk: int = 1
-    mask: str = "object"  #: where the argmin may land: object | keypoint_link | none
-    surface_offset: bool = False  #: add the reference's surface-to-semantic-point offsets (object frame)
+    mask: str = "keypoint_link"  #: where the argmin may land: keypoint_link | object | none (the provider's default first)
+    surface_offset: bool = True  #: add the reference's surface-to-semantic-point offsets (object frame)
     axes: str = "state"  #: object axes the provider uses (for surface offsets): state | estimate
     threads: int = 1
     figures: bool = True

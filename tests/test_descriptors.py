@@ -184,6 +184,7 @@ def _provider(tmp_path, pixels, **kw):
     net = DescriptorNet(3, 4)
     save_checkpoint(tmp_path / "button.pt", net, "button")
     save_reference(_reference(pixels), tmp_path / "ref")
+    kw.setdefault("surface_offset", False)  # the synthetic reference has no offsets
     p = DescriptorKeypoints("button", checkpoint=tmp_path / "button.pt", reference=tmp_path / "ref", **kw)
     p.net = CoordNet()
     with torch.no_grad():
@@ -242,6 +243,13 @@ def test_provider_rejects_wrong_family_checkpoint(tmp_path):
         DescriptorKeypoints("button", checkpoint=tmp_path / "block.pt")
     with pytest.raises(ValueError):
         DescriptorKeypoints("kettle")
+    save_checkpoint(tmp_path / "button.pt", DescriptorNet(3, 4), "button")
+    save_reference(_reference([[1, 2], [3, 4]]), tmp_path / "ref")  # no surface offsets recorded
+    with pytest.raises(ReferenceError, match="surface_offset"):
+        DescriptorKeypoints("button", checkpoint=tmp_path / "button.pt", reference=tmp_path / "ref", surface_offset=True)
+    save_reference(_reference([[1, 2], [3, 4]], family="block"), tmp_path / "ref_block")
+    with pytest.raises(ReferenceError, match="block"):
+        DescriptorKeypoints("button", checkpoint=tmp_path / "button.pt", reference=tmp_path / "ref_block", surface_offset=False)
 
 
 # ------------------------------------------------------------------------------ shipped models in an env

@@ -1,10 +1,11 @@
 """Keypoint provider from dense descriptors (paper V-A): the TAC wrapper's ``keypoints=``.
 
 For each reference pixel p_r of the family's reference image, the keypoint in a new image is
-``p = argmin_p ‖φ(p_r) − φ(p)‖`` over the image's pixels (by default only the object's pixels,
-from the segmentation, with a valid depth), lifted to a world point with that pixel's depth and
-the camera intrinsics / extrinsics. The descriptor distance at the match is returned as the
-confidence (smaller is better).
+``p = argmin_p ‖φ(p_r) − φ(p)‖`` over the image's pixels (by default only the pixels of the
+object part the keypoint is on, from the segmentation, with a valid depth), lifted to a world
+point with that pixel's depth and the camera intrinsics / extrinsics, plus (by default) the
+reference's small annotated offset from that surface point to the semantic point. The
+descriptor distance at the match is returned as the confidence (smaller is better).
 
     from tac_maniskill.keypoints import DescriptorKeypoints
     provider = DescriptorKeypoints()                       # family, checkpoint, reference from the env
@@ -72,10 +73,11 @@ class DescriptorKeypoints:
         checkpoint: descriptor model; default ``assets/descriptors/<family>.pt``.
         reference: a ``Reference``, a folder or a JSON path; default ``assets/<family>/``.
         camera: the env camera to read / render.
-        mask: where the argmin may land: "object" (the object's pixels, i.e. the segmentation
-            of ``mask_links``, default all the object's links; the default), "keypoint_link"
-            (only the pixels of the link each keypoint belongs to, e.g. the door handle or the
-            button cap, from the generator's keypoint definition), or "none" (any pixel).
+        mask: where the argmin may land: "keypoint_link" (the default: only the pixels of the
+            link each keypoint belongs to, e.g. the door handle or the button cap, by the
+            segmentation and the generator's keypoint definition), "object" (any of the object's
+            pixels: the segmentation of ``mask_links``, default all the object's links), or
+            "none" (any pixel).
         topk: 1 = the argmin (paper); k > 1 averages the 3D points of the k best pixels,
             weighted by exp(−distance / temperature).
         max_distance: matches with a larger descriptor distance are flagged not valid (None: off).
@@ -85,9 +87,14 @@ class DescriptorKeypoints:
             family's (``FamilySpec.axes_method``: door "gravity_pca", others "gravity_minrect").
         surface_offset: add each reference keypoint's annotated offset from the surface point
             at its pixel to the semantic point (``surface_offset_object`` in the reference JSON,
-            object frame), rotated by this provider's object axes. Off by default (the paper
-            lifts the pixel only); it helps points that lie inside or behind a part (the door
-            handle's axis and root).
+            object frame, 0.1-1.3 cm), rotated by this provider's object axes (``axes``). On by
+            default; it matters for points inside or behind a part (the door handle's axis and
+            root), whose nearest visible surface is ~1 cm away.
+
+    The paper's setting (argmin over the object, the pixel's depth point as the keypoint) is
+    ``DescriptorKeypoints(mask="object", surface_offset=False)``; the defaults are the setting
+    measured best on the test variations (``baselines/bench_keypoints.py``,
+    ``results/keypoints/``). With ``axes="estimate"`` nothing comes from the object state.
     """
 
     refresh = "reset"
@@ -98,7 +105,7 @@ class DescriptorKeypoints:
         checkpoint: str | Path | None = None,
         reference: Reference | str | Path | None = None,
         camera: str = "base_camera",
-        mask: str = "object",
+        mask: str = "keypoint_link",
         mask_links: tuple[str, ...] | None = None,
         topk: int = 1,
         temperature: float = 0.05,
@@ -106,7 +113,7 @@ class DescriptorKeypoints:
         on_invalid: str = "raise",
         axes: str = "state",
         axes_method: str | None = None,
-        surface_offset: bool = False,
+        surface_offset: bool = True,
         threads: int | None = None,
     ):
         if family is not None and family not in FAMILIES:
