@@ -253,7 +253,6 @@ def test_provider_rejects_wrong_family_checkpoint(tmp_path):
 
 
 # ------------------------------------------------------------------------------ shipped models in an env
-@pytest.mark.skipif(not default_checkpoint("button").exists(), reason="no shipped button checkpoint")
 def test_shipped_provider_in_env_state_obs():
     """The shipped button model + reference on a test object, in a state-obs env (the provider
     renders the camera itself): K points in the env's order, finite, near the ground truth;
@@ -261,10 +260,9 @@ def test_shipped_provider_in_env_state_obs():
     import gymnasium as gym
 
     import tac_maniskill  # noqa: F401
-    try:
-        from tac_maniskill.keypoints_provider import provider_refresh
-    except ImportError:  # the wrapper's provider protocol module is not there
-        provider_refresh = lambda p: getattr(p, "refresh", "reset")  # noqa: E731
+    from tac_maniskill.keypoints_provider import provider_refresh
+
+    assert default_checkpoint("button").exists(), "the shipped button descriptor checkpoint is missing"
 
     env = gym.make("TAC-ButtonPress-v1", obs_mode="state", split="test", variation=0)
     try:
