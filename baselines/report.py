@@ -2,8 +2,8 @@
 
     python baselines/report.py --run-dir runs --out results
 
-Reads every ``<run-dir>/<env id>/<method>/seed<k>/eval.json`` (held-out success vs env steps,
-written by ``train_ppo.py``); the final success of a run is its last evaluation. Writes
+Reads every finished ``<run-dir>/<env id>/<method>/seed<k>/eval.json`` (held-out success vs env
+steps, written by ``train_ppo.py``); the final success of a run is its last evaluation. Writes
 ``<out>/table.md`` (mean (std) over seeds beside the paper's Table I), ``<out>/summary.json``
 (``{env id: {method: {mean, std, seeds, env_steps}}}``) and ``<out>/curves_<env id>.png``
 (success vs env steps, mean ± std over seeds, every method).
@@ -34,13 +34,22 @@ class Args:
     out: Path = Path("results")
 
 
-def load_runs(run_dir: Path) -> dict:
+def load_runs(run_dir: Path, out: Path | None = None) -> dict:
+    """Finished runs' evaluation histories by env id and method; with ``out``, each is also
+    copied to ``<out>/runs/<env id>/<method>/seed<k>.json`` so the results can be committed
+    without the run folders (checkpoints, TensorBoard logs)."""
     runs: dict = {}
     for path in sorted(run_dir.glob("*/*/seed*/eval.json")):
-        env_id, method = path.parts[-4], path.parts[-3]
+        env_id, method, seed = path.parts[-4], path.parts[-3], path.parts[-2]
+        state_file = path.parent / "state.json"
+        finished = state_file.exists() and json.loads(state_file.read_text()).get("finished", False)
         evals = json.loads(path.read_text())
-        if env_id in ENV_IDS and method in METHODS and evals:
+        if env_id in ENV_IDS and method in METHODS and evals and finished:
             runs.setdefault(env_id, {}).setdefault(method, []).append(evals)
+            if out is not None:
+                dest = out / "runs" / env_id / method / f"{seed}.json"
+                dest.parent.mkdir(parents=True, exist_ok=True)
+                dest.write_text(json.dumps(evals, indent=2) + "\n")
     return runs
 
 
@@ -99,9 +108,9 @@ def plot_curves(runs: dict, out: Path) -> list[Path]:
 
 
 def main(args: Args) -> dict:
-    runs = load_runs(args.run_dir)
+    runs = load_runs(args.run_dir, args.out)
     if not runs:
-        raise FileNotFoundError(f"no runs with eval.json under {args.run_dir}")
+        raise FileNotFoundError(f"no finished runs with eval.json under {args.run_dir}")
     args.out.mkdir(parents=True, exist_ok=True)
     summary = summarise(runs)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
