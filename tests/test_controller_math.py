@@ -372,3 +372,18 @@ def test_action_rotation_reproduces_the_requested_rotation_with_the_sign_constan
     capped = d_r.clone()
     capped[3] = torch.tensor([gains.max_rotation, 0.0, 0.0])
     torch.testing.assert_close(applied, axis_angle_to_matrix(capped), atol=1e-6, rtol=0)
+
+
+def test_rotvec_to_matrix_matches_the_quaternion_route_and_is_exact_at_zero():
+    from tac_maniskill.controllers.math import axis_angle_to_matrix, rotvec_to_matrix
+
+    g = torch.Generator().manual_seed(0)
+    v = torch.randn(64, 3, generator=g, dtype=torch.float64) * 1.5
+    v[0] = 0.0
+    v[1] = torch.tensor([1e-6, -2e-6, 5e-7], dtype=torch.float64)
+    v[2] = torch.tensor([0.0, 0.0, torch.pi], dtype=torch.float64)
+    r = rotvec_to_matrix(v)
+    assert torch.allclose(r, axis_angle_to_matrix(v), atol=1e-9)
+    assert torch.allclose(r[0], torch.eye(3, dtype=torch.float64))
+    assert torch.allclose(r @ r.transpose(1, 2), torch.eye(3, dtype=torch.float64).expand(64, 3, 3), atol=1e-9)
+    assert torch.isfinite(rotvec_to_matrix(torch.zeros(2, 3))).all()

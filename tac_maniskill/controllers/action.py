@@ -28,9 +28,9 @@ from typing import Union
 import torch
 
 from tac_maniskill.controllers.math import (
-    axis_angle_to_matrix,
     matrix_to_euler_angles,
     quaternion_to_matrix,
+    rotvec_to_matrix,
 )
 
 __all__ = [
@@ -123,7 +123,7 @@ def ee_delta_to_action(
     """
     translation = _cap_norm(gains.translation_gain * delta_x, gains.max_translation)
     rotvec = _cap_norm(gains.rotation_gain * delta_R, gains.max_rotation)
-    euler = matrix_to_euler_angles(axis_angle_to_matrix(rotvec), "XYZ")
+    euler = matrix_to_euler_angles(rotvec_to_matrix(rotvec), "XYZ")
     pos_action = _fit_unit_box(translation / gains.translation_scale)
     # ManiSkill rescales a rotation action of norm > 1 to norm 1; doing it here keeps the
     # action in the box and makes the result independent of that rule.

@@ -72,6 +72,25 @@ def _dot(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return (a * b).sum(dim=-1, keepdim=True)
 
 
+def rotvec_to_matrix(v: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices (B, 3, 3) of axis-angle vectors (B, 3), radians (Rodrigues' formula).
+
+    Same result as ``axis_angle_to_matrix`` (via quaternions) at a fraction of its cost on the
+    wrapper's hot path; exact at zero angle (Taylor terms below 1e-4 rad).
+    """
+    theta2 = (v * v).sum(dim=-1)
+    theta = theta2.sqrt()
+    small = theta < 1e-4
+    safe = torch.where(small, torch.ones_like(theta), theta)
+    a = torch.where(small, 1.0 - theta2 / 6.0, torch.sin(safe) / safe)
+    b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(safe)) / (safe * safe))
+    zero = torch.zeros_like(v[..., 0])
+    x, y, z = v.unbind(-1)
+    k = torch.stack([zero, -z, y, z, zero, -x, -y, x, zero], dim=-1).reshape(*v.shape[:-1], 3, 3)
+    eye = torch.eye(3, dtype=v.dtype, device=v.device).expand_as(k)
+    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
 def safe_normalize(v: torch.Tensor, eps: float = EPS) -> torch.Tensor:
     """``v / ‖v‖`` along the last dimension; vectors shorter than ``eps`` map to zero."""
     norm = torch.linalg.vector_norm(v, dim=-1, keepdim=True)
