@@ -33,7 +33,6 @@ the wall-clock budget is spent.
 from __future__ import annotations
 
 import json
-import math
 import signal
 import time
 from dataclasses import asdict, dataclass

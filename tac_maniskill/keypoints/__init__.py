@@ -60,6 +60,7 @@ __all__ = [
     "lift_pixels",
     "load_checkpoint",
     "load_reference",
+    "save_reference",
     "pixelwise_contrastive_loss",
     "project",
     "sample_pair_pixels",

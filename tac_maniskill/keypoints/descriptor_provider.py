@@ -32,7 +32,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from tac_maniskill.keypoints.capture import FAMILIES, family_of_env, object_link_ids, object_mask, render_camera
