@@ -105,5 +105,5 @@ class ButtonPressEnv(TACBaseEnv):
         return {
             "box_pos": self.button_box.links_map["box"].pose.p,
             "button_pos": self.semantic_keypoints()[:, self.keypoint_names.index("button_center")],
-            "button_joint": self.press_fraction()[:, None],
+            "button_joint": info["press_fraction"][:, None],  # measured in evaluate() this step
         }

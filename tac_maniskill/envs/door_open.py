@@ -170,4 +170,4 @@ class DoorOpenEnv(TACBaseEnv):
 
     def _task_obs(self, info):
         root = self.semantic_keypoints()[:, self.keypoint_names.index("handle_root")]
-        return {"handle_root_pos": root, "door_angle": self.door_angle()[:, None], "handle_angle": self.handle_angle()[:, None]}
+        return {"handle_root_pos": root, "door_angle": info["door_angle"][:, None], "handle_angle": info["handle_angle"][:, None]}
