@@ -30,7 +30,8 @@ class Args:
     """defaults to the method recorded with the checkpoint"""
     episodes_per_variation: int = 3
     variations: int = 15
-    keypoints: str = "ground_truth"
+    keypoints: Optional[str] = None
+    """keypoint provider (descriptor / ground_truth); defaults to the one the checkpoint was trained with"""
     handle_family: Optional[str] = None
     seed: int = 0
     video: Optional[Path] = None
@@ -59,13 +60,14 @@ def main(args: Args) -> dict:
         raise ValueError(f"checkpoint {args.checkpoint} was trained with method {meta['method']!r}, not {method!r}")
     if args.episodes_per_variation < 1 or not 1 <= args.variations <= 15:
         raise ValueError("episodes_per_variation must be >= 1 and variations in [1, 15]")
+    keypoints = args.keypoints or meta.get("keypoints") or "ground_truth"  # runs before the field was recorded used ground truth
     from stable_baselines3 import PPO
 
     model = PPO.load(args.checkpoint, device="cpu")
     res = evaluate_policy(model, args.env_id, method, range(args.variations), args.episodes_per_variation, seed=args.seed,
-                          keypoints=args.keypoints, handle_family=args.handle_family, video_path=args.video, progress=True)
+                          keypoints=keypoints, handle_family=args.handle_family, video_path=args.video, progress=True)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
-           "handle_family": args.handle_family, "keypoints": args.keypoints, **res}
+           "handle_family": args.handle_family, "keypoints": keypoints, **res}
     print(f"{args.env_id} {method}: success {res['success_rate']:.3f} over {len(res['results'])} episodes")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -6,7 +6,9 @@ Reads every finished ``<run-dir>/<env id>/<method>/seed<k>/eval.json`` (held-out
 steps, written by ``train_ppo.py``); the final success of a run is its last evaluation. Writes
 ``<out>/table.md`` (mean (std) over seeds beside the paper's Table I), ``<out>/summary.json``
 (``{env id: {method: {mean, std, seeds, env_steps}}}``) and ``<out>/curves_<env id>.png``
-(success vs env steps, mean ± std over seeds, every method).
+(success vs env steps, mean ± std over seeds, every method). TAC Keypoints and Keypoints+Axes
+rows are the runs with descriptor keypoints (the paper's setting); runs with ground-truth
+keypoints are reported as their own rows, ``<method>-ground_truth``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from tac_maniskill.training import ENV_IDS, METHODS
+from tac_maniskill.training import ENV_IDS, METHODS, parse_method_label
 
 #: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds.
 PAPER = {
@@ -44,7 +46,11 @@ def load_runs(run_dir: Path, out: Path | None = None) -> dict:
         state_file = path.parent / "state.json"
         finished = state_file.exists() and json.loads(state_file.read_text()).get("finished", False)
         evals = json.loads(path.read_text())
-        if env_id in ENV_IDS and method in METHODS and evals and finished:
+        try:
+            parse_method_label(method)
+        except ValueError:
+            continue
+        if env_id in ENV_IDS and evals and finished:
             runs.setdefault(env_id, {}).setdefault(method, []).append(evals)
             if out is not None:
                 dest = out / "runs" / env_id / method / f"{seed}.json"
@@ -70,7 +76,8 @@ def summarise(runs: dict) -> dict:
 def table(summary: dict) -> str:
     lines = ["| task | method | ours: success mean (std) | seeds | env steps | paper |", "|---|---|---|---|---|---|"]
     for env_id in ENV_IDS:
-        for method in METHODS:
+        variants = sorted((m for m in summary.get(env_id, {}) if m not in METHODS), key=lambda m: (METHODS.index(parse_method_label(m)[0]), m))
+        for method in list(METHODS) + variants:
             s = summary.get(env_id, {}).get(method)
             paper = PAPER[env_id].get(method)
             paper_s = f"{paper[0]} ({paper[1]})" if paper else "–"

@@ -31,7 +31,8 @@ class Args:
     """policy steps per run, shared by every method of a task (default: train_ppo.DEFAULT_BUDGET)"""
     num_envs: int = 2
     run_dir: Path = Path("runs")
-    keypoints: str = "ground_truth"
+    keypoints: str = "descriptor"
+    """keypoint provider of tac_keypoints / tac_keypoints_axes (descriptor or ground_truth)"""
     eval_every: int = 5_000
     checkpoint_every: int = 2_500
 

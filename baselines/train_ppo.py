@@ -28,7 +28,7 @@ from typing import Literal, Optional
 import tyro
 from tqdm import tqdm
 
-from tac_maniskill.training import HOLD_STEPS, PAPER_PPO, check_env_id, check_method, env_factory, evaluate_policy
+from tac_maniskill.training import HOLD_STEPS, PAPER_PPO, check_env_id, check_method, env_factory, evaluate_policy, method_label
 
 #: Policy-step budget per task shared by all methods (see README).
 DEFAULT_BUDGET = {"TAC-ButtonPress-v1": 60_000, "TAC-BlockTumble-v1": 120_000, "TAC-DoorOpen-v1": 300_000}
@@ -46,8 +46,9 @@ class Args:
     checkpoint_every: int = 5_000
     eval_every: int = 20_000
     eval_variations: int = 15
-    keypoints: str = "ground_truth"
-    """keypoint provider for tac_keypoints / tac_keypoints_axes: ground_truth or descriptor"""
+    keypoints: Literal["descriptor", "ground_truth"] = "descriptor"
+    """keypoint provider for tac_keypoints / tac_keypoints_axes (the paper: descriptor); runs with
+    ground-truth keypoints are filed as ``<method>-ground_truth``"""
     ent_coef: Optional[float] = None
     resume: bool = False
     force: bool = False
@@ -55,7 +56,7 @@ class Args:
 
 
 def run_path(args: Args) -> Path:
-    return args.run_dir / args.env_id / args.method / f"seed{args.seed}"
+    return args.run_dir / args.env_id / method_label(args.method, args.keypoints) / f"seed{args.seed}"
 
 
 def _validate(args: Args) -> int:
@@ -179,7 +180,8 @@ def main(args: Args) -> Path:
     state["finished"] = True
     state["env_id"], state["method"], state["seed"] = args.env_id, args.method, args.seed
     write_json(state_path, state)
-    write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "env_steps": int(model.num_timesteps)})
+    write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
+                                    "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
     return out

@@ -25,6 +25,7 @@ import torch
 
 __all__ = [
     "REFRESH_MODES",
+    "PROVIDER_NAMES",
     "KeypointProvider",
     "GroundTruthKeypoints",
     "resolve_provider",
@@ -34,6 +35,8 @@ __all__ = [
 ]
 
 REFRESH_MODES = ("reset", "policy_step", "control_step")
+PROVIDER_NAMES = ("ground_truth", "descriptor")
+"""Keypoint providers by name (``TACWrapper(keypoints=...)``)."""
 """Keypoint refresh schedules, coarsest first: once per episode (at reset), after every policy
 step, after every control step."""
 
@@ -73,11 +76,17 @@ ProviderLike = Union[str, Callable[[Any, Any], torch.Tensor]]
 
 
 def resolve_provider(provider: ProviderLike) -> Callable[[Any, Any], torch.Tensor]:
-    """``"ground_truth"`` -> :class:`GroundTruthKeypoints`; a callable is returned unchanged."""
+    """``"ground_truth"`` -> :class:`GroundTruthKeypoints`; ``"descriptor"`` -> a
+    :class:`~tac_maniskill.keypoints.DescriptorKeypoints` with the family's shipped checkpoint and
+    reference (family from the env at the first call); a callable is returned unchanged."""
     if isinstance(provider, str):
         if provider == "ground_truth":
             return GroundTruthKeypoints()
-        raise ValueError(f"unknown keypoint provider {provider!r}: allowed 'ground_truth' or a callable (env, obs) -> (num_envs, K, 3)")
+        if provider == "descriptor":
+            from tac_maniskill.keypoints.descriptor_provider import DescriptorKeypoints
+
+            return DescriptorKeypoints()
+        raise ValueError(f"unknown keypoint provider {provider!r}: allowed {list(PROVIDER_NAMES)} or a callable (env, obs) -> (num_envs, K, 3)")
     if not callable(provider):
         raise ValueError(f"keypoints={provider!r} is neither 'ground_truth' nor a callable (env, obs) -> (num_envs, K, 3)")
     return provider

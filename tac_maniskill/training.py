@@ -30,6 +30,29 @@ HOLD_STEPS = 2  #: control steps per policy step (policy 10 Hz, control 20 Hz)
 #: every reset still draws a new pose. Evaluation fixes the variation.
 TRAIN_RECONFIGURE_EVERY = 8
 METHOD_CONTROLLERS = {"tac_manual": "manual", "tac_keypoints": "keypoints", "tac_keypoints_axes": "keypoints+axes"}
+#: Methods whose keypoints come from a provider (the paper: descriptor keypoints); tac_manual
+#: always targets the ground-truth semantic points and ee_space uses none.
+KEYPOINT_METHODS = ("tac_keypoints", "tac_keypoints_axes")
+DEFAULT_KEYPOINTS = "descriptor"
+
+
+def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS) -> str:
+    """The name a run is filed and reported under: the method, with ``-<provider>`` appended
+    when a keypoint method uses another provider than the default (e.g.
+    ``tac_keypoints_axes-ground_truth``)."""
+    check_method(method)
+    if method in KEYPOINT_METHODS and keypoints != DEFAULT_KEYPOINTS:
+        return f"{method}-{keypoints}"
+    return method
+
+
+def parse_method_label(label: str) -> tuple[str, str]:
+    """Inverse of :func:`method_label`: ``(method, keypoints)``; ValueError for an unknown label."""
+    method, _, keypoints = label.partition("-")
+    check_method(method)
+    if keypoints and method not in KEYPOINT_METHODS:
+        raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
+    return method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth")
 
 
 @dataclass(frozen=True)

@@ -140,7 +140,7 @@ class TACWrapper(gym.Wrapper):
             control mode ``pd_ee_delta_pose``.
         controllers: "manual", "keypoints", "keypoints+axes", a :class:`ControllerSet`, or a
             list of controller names (from the task's sets) and/or :class:`ControllerSpec`.
-        keypoints: "ground_truth" or a provider callable ``(env, obs) -> (num_envs, K, 3)``.
+        keypoints: "ground_truth", "descriptor" or a provider callable ``(env, obs) -> (num_envs, K, 3)``.
         priority_levels: L, how many controllers one action composes (>= 1).
         hold_steps: control steps per policy step (>= 1).
         keypoint_refresh: None (the default schedule) or one of "reset", "policy_step",
@@ -186,7 +186,7 @@ class TACWrapper(gym.Wrapper):
         num_kp = self._check_keypoints(provider(base, obs0), provider).shape[1]
         self.controllers = self._resolve_controllers(controllers, num_kp)
         if self.controllers.ground_truth_targets:
-            if not (isinstance(keypoints, str) or isinstance(keypoints, GroundTruthKeypoints)):
+            if not (isinstance(keypoints, str) and keypoints == "ground_truth" or isinstance(keypoints, GroundTruthKeypoints)):
                 raise ValueError(
                     f"the {self.controllers.name} set targets the ground-truth semantic points; "
                     "pass keypoints='ground_truth', or controllers='keypoints' to use this provider's keypoints"

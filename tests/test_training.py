@@ -86,3 +86,19 @@ def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
     train_ppo.main(small_args(tmp_path, total_steps=1440, checkpoint_every=240, eval_every=100000, resume=True))
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and state["timesteps"] == 1440
+
+
+def test_method_labels_file_ground_truth_runs_apart():
+    from tac_maniskill.training import method_label, parse_method_label
+
+    assert method_label("tac_keypoints_axes") == "tac_keypoints_axes"
+    assert method_label("tac_keypoints_axes", "ground_truth") == "tac_keypoints_axes-ground_truth"
+    assert method_label("tac_manual", "ground_truth") == "tac_manual" == method_label("tac_manual", "descriptor")
+    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth")
+    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor")
+    assert parse_method_label("ee_space") == ("ee_space", "ground_truth")
+    with pytest.raises(ValueError, match="unknown method 'sac'"):
+        parse_method_label("sac")
+    with pytest.raises(ValueError, match="only"):
+        parse_method_label("ee_space-descriptor")
+    assert train_ppo.run_path(train_ppo.Args(method="tac_keypoints", keypoints="ground_truth")).parts[-2] == "tac_keypoints-ground_truth"

@@ -378,3 +378,19 @@ def test_batched_envs_take_per_env_controllers_and_stop_finished_envs_inside_a_h
     env2.step(np.array([[0, 14], [1, 0], [2, 14]]))
     with pytest.raises(ValueError, match="allowed shapes"):
         env2.step(np.array([0, 14]))
+
+
+def test_descriptor_provider_by_name_and_manual_set_refuses_it():
+    from tac_maniskill.keypoints import DescriptorKeypoints
+
+    env = TACWrapper(_make(), "keypoints+axes", keypoints="descriptor")
+    assert isinstance(env.provider, DescriptorKeypoints) and env.provider.family == "button"
+    env.reset(seed=0)
+    base_frame = env.unwrapped.semantic_keypoints() + 0.615 * torch.tensor([1.0, 0, 0])  # targets are in the robot base frame
+    err = (env.targets.keypoints - base_frame).norm(dim=-1)
+    assert err.max() < 0.05, err  # found from the image, close to the semantic points
+    env.close()
+    with pytest.raises(ValueError, match="targets the ground-truth semantic points"):
+        TACWrapper(_make(), "manual", keypoints="descriptor")
+    with pytest.raises(ValueError, match=r"unknown keypoint provider 'sift'.*'ground_truth', 'descriptor'"):
+        TACWrapper(_make(), keypoints="sift")
