@@ -17,13 +17,14 @@ Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
 * **button** (2 levels): line up over the button centre in the box-top plane
   (``pos(x_obj)@kp0``, ``pos(y_obj)@kp0``), then press (``force(-z_obj)``) while the
   error-axis attractor keeps the TCP centred in the null space of the press axis.
-* **block** (2 levels): with the TCP behind the block's near face, descend to the near top
-  edge's height (``force(z_obj)@kp2`` with ``force(y_obj)@kp2``), then push toward the top
-  centre with nothing else commanded (``force(x_obj)@kp7``): the axes it leaves free yield,
-  so the finger can ride up the tilting face instead of holding the block down by friction.
-  With the TCP over the block no Keypoints+Axes controller can take it behind the near face
-  (every target lies on the top surface): it reaches the edge along the error axis and pushes
-  with ``pos(err)@kp2`` holding the edge's height, which tumbles only small blocks.
+* **block** (2 levels): with the TCP behind the block's near face, descend to the near-edge
+  row's height (``force(z_obj)@kp2`` with ``force(y_obj)@kp2``; that row is on the near face
+  just under the top edge), push toward the top centre (``force(x_obj)@kp7``) and, once the
+  finger touches the face, rise toward the top's height while pushing (``force(z_obj)@kp7`` in
+  the push's null space). The rise matters: the Panda's finger pads (friction 2.0) grip the
+  face, and a finger that only pushes holds the tilting face down by friction, so a block deeper
+  than tall slides instead of tipping. With the TCP over the block it reaches the edge along the
+  error axis and pushes with ``pos(err)@kp2`` holding the edge's height.
 * **door** (4 levels): turn the EE so that it points along the lever toward the spindle with
   the fingers opening vertically (``rot(z_ee->-y_obj)``, ``rot(y_ee->z_obj)``) while rising
   and lining up with the lever near its tip (``force(z_obj)@kp3``, ``force(y_obj)@kp3``);
@@ -90,6 +91,7 @@ class _View:
         self.R = R[0]
         self.keypoints = env.targets.keypoints[0]
         self.axes = env.targets.axes[0, 3:]  # rows x_obj, y_obj, z_obj
+        self.contact = float(env.unwrapped.ee_contact_force()[0].norm())  # N
         self.info = info
 
     def rel(self, k: int) -> torch.Tensor:
@@ -144,8 +146,9 @@ class ButtonScript(Script):
 class BlockScript(Script):
     levels = 2
     first = "start"
-    EDGE, CENTRE = 2, 7  # top_near_edge_2, top_center_2
+    EDGE, CENTRE = 2, 7  # near_edge_2, top_center_2
     BEHIND = -0.012  # the fingers clear the near face when the TCP is this far behind it (m)
+    TOUCH = 1.0  # N: the finger is on the near face
 
     def transition(self, v):
         r = v.rel(self.EDGE)
@@ -153,6 +156,8 @@ class BlockScript(Script):
             self._goto("descend" if r[0] < self.BEHIND else "reach")
         elif self.phase == "descend" and abs(r[2]) < 0.005 and abs(r[1]) < 0.01:
             self._goto("push")
+        elif self.phase == "push" and v.contact > self.TOUCH:
+            self._goto("lift_push")
         elif self.phase == "reach" and r.norm() < 0.015:
             self._goto("push_held")
 
@@ -162,6 +167,7 @@ class BlockScript(Script):
             "descend": (f"force(z_obj)@kp{e}", f"force(y_obj)@kp{e}"),
             "reach": (f"pos(err)@kp{e}", "none"),
             "push": (f"force(x_obj)@kp{c}", "none"),
+            "lift_push": (f"force(x_obj)@kp{c}", f"force(z_obj)@kp{c}"),
             "push_held": (f"force(x_obj)@kp{c}", f"pos(err)@kp{e}"),
         }[self.phase]
 

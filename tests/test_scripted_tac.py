@@ -18,7 +18,7 @@ from scripted_tac import Args, main  # noqa: E402
 
 CASES = {
     "TAC-ButtonPress-v1": [0, 1],
-    "TAC-BlockTumble-v1": [9, 12],
+    "TAC-BlockTumble-v1": [2, 9],  # 2: deeper than tall, the hard kind
     "TAC-DoorOpen-v1": [0, 1],
 }
 

@@ -3,8 +3,8 @@
 Keypoint indices follow the env's ``keypoint_names`` (:data:`KEYPOINT_NAMES`):
 
 * button press: kp0 ``button_center``, kp1 ``button_rim``;
-* block tumble: kp0–kp4 ``top_near_edge_0..4`` (along the top edge facing the robot), kp5–kp9
-  ``top_center_0..4`` (a parallel row through the top's centre);
+* block tumble: kp0–kp4 ``near_edge_0..4`` (a row on the face toward the robot, 1.5 cm under
+  its top edge), kp5–kp9 ``top_center_0..4`` (a parallel row through the top's centre);
 * door open: kp0 ``handle_root`` (where the handle meets the door), kp1 ``handle_middle``,
   kp2 ``handle_end``, kp3 ``handle_top``.
 
@@ -71,7 +71,7 @@ SET_KINDS = ("manual", "keypoints", "keypoints+axes")
 
 KEYPOINT_NAMES = {
     "button_press": ("button_center", "button_rim"),
-    "block_tumble": tuple(f"top_near_edge_{i}" for i in range(5)) + tuple(f"top_center_{i}" for i in range(5)),
+    "block_tumble": tuple(f"near_edge_{i}" for i in range(5)) + tuple(f"top_center_{i}" for i in range(5)),
     "door_open": ("handle_root", "handle_middle", "handle_end", "handle_top"),
 }
 
