@@ -392,7 +392,9 @@ class TACWrapper(gym.Wrapper):
         if plan.needs_targets:
             dx, dR = plan.evaluate(self._ee_state(plan), self._targets)
         else:
-            dx = dR = torch.zeros(self.num_envs, 3, device=self.device)
+            dx, dR = torch.zeros(self.num_envs, 3, device=self.device), None
+        if not plan.needs_rotation:
+            dR = None  # no rotation controller in the plan: its δR is zero, skip the conversion
         action = ee_delta_to_action(dx, dR, self._gripper, self.action_config)
         return self.env.step(action)
 

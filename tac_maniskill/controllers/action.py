@@ -23,7 +23,7 @@ simulation (PushCube-v1, CPU, from the reset pose; see ``tests/test_ee_action_di
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Union
+from typing import Optional, Union
 
 import torch
 
@@ -97,7 +97,7 @@ def _gripper_column(gripper: Union[float, torch.Tensor], batch: int) -> torch.Te
 
 def ee_delta_to_action(
     delta_x: torch.Tensor,
-    delta_R: torch.Tensor,
+    delta_R: Optional[torch.Tensor],
     gripper: Union[float, torch.Tensor] = GRIPPER_OPEN,
     gains: EEActionConfig = EEActionConfig(),
 ) -> torch.Tensor:
@@ -112,7 +112,8 @@ def ee_delta_to_action(
 
     Args:
         delta_x: (B, 3) translation target, metres, base frame.
-        delta_R: (B, 3) axis-angle rotation target, radians, base frame, about the TCP.
+        delta_R: (B, 3) axis-angle rotation target, radians, base frame, about the TCP;
+            None: no rotation (the same as zeros, without the conversion's cost).
         gripper: absolute gripper target in [−1, 1] (−1 closed, +1 open); float, (B,) or
             (B, 1).
         gains: gains and limits.
@@ -122,12 +123,15 @@ def ee_delta_to_action(
         ``delta_x``'s device.
     """
     translation = _cap_norm(gains.translation_gain * delta_x, gains.max_translation)
-    rotvec = _cap_norm(gains.rotation_gain * delta_R, gains.max_rotation)
-    euler = matrix_to_euler_angles(rotvec_to_matrix(rotvec), "XYZ")
     pos_action = _fit_unit_box(translation / gains.translation_scale)
-    # ManiSkill rescales a rotation action of norm > 1 to norm 1; doing it here keeps the
-    # action in the box and makes the result independent of that rule.
-    rot_action = _cap_norm(euler / (gains.rotation_sign * gains.rotation_scale), 1.0)
+    if delta_R is None:
+        rot_action = torch.zeros_like(pos_action)
+    else:
+        rotvec = _cap_norm(gains.rotation_gain * delta_R, gains.max_rotation)
+        euler = matrix_to_euler_angles(rotvec_to_matrix(rotvec), "XYZ")
+        # ManiSkill rescales a rotation action of norm > 1 to norm 1; doing it here keeps the
+        # action in the box and makes the result independent of that rule.
+        rot_action = _cap_norm(euler / (gains.rotation_sign * gains.rotation_scale), 1.0)
     grip = _gripper_column(gripper, delta_x.shape[0]).to(delta_x.device)
     return torch.cat([pos_action.float(), rot_action.float(), grip], dim=-1)
 

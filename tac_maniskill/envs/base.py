@@ -132,18 +132,50 @@ class TACBaseEnv(BaseEnv):
             local = np.stack([[g.keypoints[self.keypoint_names[k]][1] for k in ks] for g in geometries])
             self._keypoint_groups[link] = (ks, torch.as_tensor(local, dtype=torch.float32, device=self.device))
 
+    # ------------------------------------------------------------------ state-derived caches
+    # Reads of the simulator that several callers need in the same state (the env's own
+    # observation, the TAC wrapper's controllers and keypoints) are computed once per physics
+    # state: ``_state_version`` changes after every physics step, episode initialisation and
+    # state set, and a cached value is reused only while it matches. On CPU, ManiSkill builds
+    # the EE contact force from the contact list in Python, which costs as much as a fifth of a
+    # control step.
+    _state_version = 0
+
+    def _state_changed(self) -> None:
+        self._state_version += 1
+
+    def _cached(self, key: str, compute):
+        cache = self.__dict__.setdefault("_state_cache", {})
+        hit = cache.get(key)
+        if hit is not None and hit[0] == self._state_version:
+            return hit[1]
+        value = compute()
+        cache[key] = (self._state_version, value)
+        return value
+
+    def _after_simulation_step(self):
+        self._state_changed()
+
+    def set_state_dict(self, state: dict, env_idx: torch.Tensor = None):
+        super().set_state_dict(state, env_idx)
+        self._state_changed()
+
+    def _link_matrix(self, link: str) -> torch.Tensor:
+        """(num_envs, 4, 4) world pose of an object link, cached per physics state."""
+        return self._cached(f"pose:{link}", lambda: self._object_links[link].pose.to_transformation_matrix())
+
     # ------------------------------------------------------------------ ground truth
     def semantic_keypoints(self) -> torch.Tensor:
         """World-frame semantic keypoints (num_envs, K, 3), m, in ``keypoint_names`` order."""
         out = torch.empty(self.num_envs, len(self.keypoint_names), 3, device=self.device)
         for link, (ks, local) in self._keypoint_groups.items():
-            mat = self._object_links[link].pose.to_transformation_matrix()
+            mat = self._link_matrix(link)
             out[:, ks] = local @ mat[:, :3, :3].transpose(1, 2) + mat[:, None, :3, 3]
         return out
 
     def object_axes(self) -> torch.Tensor:
         """Object axes (num_envs, 3, 3): column i is the object's i-th axis in the world frame."""
-        return self._object_links[self._axes_link].pose.to_transformation_matrix()[:, :3, :3]
+        return self._link_matrix(self._axes_link)[:, :3, :3].clone()
 
     # ------------------------------------------------------------------ episode
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
@@ -156,6 +188,7 @@ class TACBaseEnv(BaseEnv):
                 self.agent.reset(qpos)
             self._initialize_object(env_idx, options)
         self._prev_measures = None
+        self._state_changed()
 
     def _initialize_object(self, env_idx: torch.Tensor, options: dict) -> None:
         raise NotImplementedError
@@ -163,8 +196,8 @@ class TACBaseEnv(BaseEnv):
     # ------------------------------------------------------------------ measures, evaluate, reward
     def ee_contact_force(self) -> torch.Tensor:
         """Net contact force on the fingers and hand (num_envs, 3), N, world frame: the force the
-        environment applies to the EE."""
-        return self.agent.robot.get_net_contact_forces(list(EE_CONTACT_LINKS)).sum(dim=1)
+        environment applies to the EE. Cached per physics state (do not modify the result)."""
+        return self._cached("ee_force", lambda: self.agent.robot.get_net_contact_forces(list(EE_CONTACT_LINKS)).sum(dim=1))
 
     def _measures(self) -> dict[str, torch.Tensor]:
         """Per-env scalars the reward and success are computed from (each (num_envs,))."""

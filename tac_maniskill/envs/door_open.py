@@ -120,6 +120,7 @@ class DoorOpenEnv(TACBaseEnv):
 
     # ------------------------------------------------------------------ latch
     def _after_simulation_step(self):
+        super()._after_simulation_step()
         if self.gpu_sim_enabled:
             self.scene.px.gpu_fetch_articulation_qpos()
             self.scene.px.gpu_fetch_articulation_qvel()
