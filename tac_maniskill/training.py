@@ -25,6 +25,11 @@ METHODS = ("ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes")
 ENV_IDS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1")
 EPISODE_POLICY_STEPS = {"TAC-ButtonPress-v1": 120, "TAC-BlockTumble-v1": 120, "TAC-DoorOpen-v1": 240}
 HOLD_STEPS = 2  #: control steps per policy step (policy 10 Hz, control 20 Hz)
+#: Priority levels L a TAC policy composes per step. The block needs two: a deep block tips only
+#: when the finger rises while it pushes (``force(x_obj)`` with ``force(z_obj)`` in its null
+#: space, see baselines/scripted_tac.py); the button and the door train with one (the door's
+#: scripted solver uses four, a policy can sequence single controllers instead).
+PRIORITY_LEVELS = {"TAC-ButtonPress-v1": 1, "TAC-BlockTumble-v1": 2, "TAC-DoorOpen-v1": 1}
 #: Training envs draw a new variation every this many resets (a rebuild costs ~0.1–0.6 s, most
 #: of it ManiSkill's gc.collect, which dominates when a good policy finishes episodes quickly);
 #: every reset still draws a new pose. Evaluation fixes the variation.
@@ -114,14 +119,17 @@ def make_policy_env(
     variation: int | None = None,
     keypoints: Any = "ground_truth",
     hold_steps: int = HOLD_STEPS,
-    priority_levels: int = 1,
+    priority_levels: int | None = None,
     render_mode: str | None = None,
     handle_family: str | None = None,
     reward_mode: str = "dense",
 ) -> gym.Env:
-    """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method."""
+    """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method
+    (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`)."""
     check_env_id(env_id)
     check_method(method)
+    if priority_levels is None:
+        priority_levels = PRIORITY_LEVELS[env_id]
     kwargs: dict[str, Any] = dict(
         obs_mode="state",
         control_mode="pd_ee_delta_pose",
