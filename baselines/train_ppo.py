@@ -46,9 +46,11 @@ class Args:
     checkpoint_every: int = 5_000
     eval_every: int = 20_000
     eval_variations: int = 15
-    keypoints: Literal["descriptor", "ground_truth"] = "descriptor"
-    """keypoint provider for tac_keypoints / tac_keypoints_axes (the paper: descriptor); runs with
-    ground-truth keypoints are filed as ``<method>-ground_truth``"""
+    keypoints: str = "descriptor"
+    """keypoint provider for tac_keypoints / tac_keypoints_axes: descriptor (the paper),
+    ground_truth, or ground_truth:<name>[,<name>...] (a subset of the semantic points, e.g.
+    ground_truth:handle_top for a single-keypoint policy); runs with another provider than
+    descriptor are filed as ``<method>-<keypoints>``"""
     ent_coef: Optional[float] = None
     resume: bool = False
     force: bool = False
@@ -65,6 +67,8 @@ def _validate(args: Args) -> int:
     total = args.total_steps if args.total_steps is not None else DEFAULT_BUDGET[args.env_id]
     if total <= 0:
         raise ValueError(f"total_steps={total} must be positive")
+    if not (args.keypoints in ("descriptor", "ground_truth") or args.keypoints.startswith("ground_truth:")):
+        raise ValueError(f"keypoints={args.keypoints!r}: allowed 'descriptor', 'ground_truth' or 'ground_truth:<name>[,<name>...]'")
     if args.num_envs < 1:
         raise ValueError(f"num_envs={args.num_envs} must be >= 1")
     if args.checkpoint_every <= 0 or args.eval_every <= 0:

@@ -19,7 +19,7 @@ provider (Dense Object Nets) plugs in as another callable with the same signatur
 
 from __future__ import annotations
 
-from typing import Any, Callable, Protocol, Union, runtime_checkable
+from typing import Any, Callable, Protocol, Sequence, Union, runtime_checkable
 
 import torch
 
@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 REFRESH_MODES = ("reset", "policy_step", "control_step")
-PROVIDER_NAMES = ("ground_truth", "descriptor")
+PROVIDER_NAMES = ("ground_truth", "descriptor", "ground_truth:<name>[,<name>...]")
 """Keypoint providers by name (``TACWrapper(keypoints=...)``)."""
 """Keypoint refresh schedules, coarsest first: once per episode (at reset), after every policy
 step, after every control step."""
@@ -52,36 +52,59 @@ class GroundTruthKeypoints:
     """The env's semantic keypoints and object axes, read from the simulator state.
 
     Cheap (a few link poses), so it may be refreshed every control step; it tracks moving parts
-    such as the door handle exactly. The names are the env's ``keypoint_names``.
+    such as the door handle exactly. The names are the env's ``keypoint_names``, or the subset
+    ``select`` in that order (e.g. ``("handle_top",)`` for a single-keypoint policy).
     """
 
     refresh = "control_step"
 
+    def __init__(self, select: Sequence[str] | None = None):
+        self.select = tuple(select) if select else None
+        self._index: tuple[tuple[str, ...], list[int]] | None = None
+
+    def _indices(self, env: Any) -> list[int] | None:
+        if self.select is None:
+            return None
+        names = tuple(env.keypoint_names)
+        if self._index is None or self._index[0] != names:
+            unknown = [n for n in self.select if n not in names]
+            if unknown:
+                raise ValueError(f"unknown keypoint name(s) {unknown}; this env has {list(names)}")
+            self._index = (names, [names.index(n) for n in self.select])
+        return self._index[1]
+
     def __call__(self, env: Any, obs: Any = None) -> torch.Tensor:
-        return env.semantic_keypoints()
+        kp = env.semantic_keypoints()
+        idx = self._indices(env)
+        return kp if idx is None else kp[:, idx]
 
     def object_axes(self, env: Any, obs: Any = None) -> torch.Tensor:
         return env.object_axes()
 
-    @staticmethod
-    def names(env: Any) -> list[str]:
+    def names(self, env: Any) -> list[str]:
         """Keypoint names in index order (``kp0`` is the first)."""
-        return list(env.keypoint_names)
+        return list(self.select) if self.select is not None else list(env.keypoint_names)
 
     def __repr__(self) -> str:
-        return "GroundTruthKeypoints()"
+        return f"GroundTruthKeypoints({list(self.select)!r})" if self.select else "GroundTruthKeypoints()"
 
 
 ProviderLike = Union[str, Callable[[Any, Any], torch.Tensor]]
 
 
 def resolve_provider(provider: ProviderLike) -> Callable[[Any, Any], torch.Tensor]:
-    """``"ground_truth"`` -> :class:`GroundTruthKeypoints`; ``"descriptor"`` -> a
+    """``"ground_truth"`` -> :class:`GroundTruthKeypoints`; ``"ground_truth:a,b"`` -> the same,
+    restricted to the named semantic points in that order; ``"descriptor"`` -> a
     :class:`~tac_maniskill.keypoints.DescriptorKeypoints` with the family's shipped checkpoint and
     reference (family from the env at the first call); a callable is returned unchanged."""
     if isinstance(provider, str):
         if provider == "ground_truth":
             return GroundTruthKeypoints()
+        if provider.startswith("ground_truth:"):
+            names = [n for n in provider.split(":", 1)[1].split(",") if n]
+            if not names:
+                raise ValueError(f"keypoint provider {provider!r}: name at least one semantic point after 'ground_truth:'")
+            return GroundTruthKeypoints(names)
         if provider == "descriptor":
             from tac_maniskill.keypoints.descriptor_provider import DescriptorKeypoints
 

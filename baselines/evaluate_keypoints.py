@@ -1,0 +1,115 @@
+"""Success of a frozen single-keypoint policy with learned (ψθ) or descriptor keypoints.
+
+    python baselines/evaluate_keypoints.py --env-id TAC-DoorOpen-v1 --handle-family config_a \\
+        --keypoint-net assets/reinforce/TAC-DoorOpen-v1-config_a.pt --out F.json
+    python baselines/evaluate_keypoints.py --env-id TAC-DoorOpen-v1 --handle-family config_a \\
+        --source descriptor --policy <single-keypoint policy .zip> --out F.json
+
+``--source learned`` (default): ψθ's most likely superpixel at reset (a checkpoint written by
+``train_keypoints_reinforce.py``, which names its policy); ``--source descriptor``: the dense
+descriptor provider's keypoint of the same name (no learning), the paper's comparison;
+``--source ground_truth``: the generator's semantic point (the policy's training condition).
+One episode on each of the ``--variations`` held-out test variations; writes JSON with
+``env_id``, ``handle_family``, ``source``, ``success_rate`` and per-variation results.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+import torch
+import tyro
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import train_keypoints_reinforce as T  # noqa: E402
+
+from tac_maniskill.keypoints_provider import GroundTruthKeypoints, resolve_provider  # noqa: E402
+from tac_maniskill.reinforce.keypoint_net import KeypointNet  # noqa: E402
+
+
+@dataclass
+class Args:
+    env_id: str = "TAC-DoorOpen-v1"
+    handle_family: Optional[str] = None
+    source: Literal["learned", "descriptor", "ground_truth"] = "learned"
+    keypoint_net: Optional[Path] = None
+    """ψθ checkpoint (final.pt of a REINFORCE run, or a shipped copy); needed for --source learned"""
+    policy: Optional[Path] = None
+    """the frozen single-keypoint policy; default: the one the ψθ checkpoint was trained with"""
+    variations: int = 15
+    seed: int = 0
+    out: Optional[Path] = None
+
+
+class SelectKeypoint:
+    """One named keypoint of another provider (in the env's ``keypoint_names`` order)."""
+
+    def __init__(self, provider, name: str):
+        self.provider, self.name = resolve_provider(provider), name
+        self.refresh = getattr(self.provider, "refresh", "reset")
+
+    def __call__(self, env, obs=None) -> torch.Tensor:
+        names = list(env.keypoint_names)
+        if self.name not in names:
+            raise ValueError(f"unknown keypoint {self.name!r}; this env has {names}")
+        return self.provider(env, obs)[:, [names.index(self.name)]]
+
+
+def main(args: Args) -> dict:
+    if args.source == "learned":
+        if args.keypoint_net is None or not args.keypoint_net.exists():
+            raise FileNotFoundError(f"--source learned needs --keypoint-net (a ψθ checkpoint); got {args.keypoint_net}")
+        ck = torch.load(args.keypoint_net, weights_only=False)
+        for key in ("env_id", "handle_family"):
+            if key in ck and ck[key] != getattr(args, key):
+                raise ValueError(f"{args.keypoint_net} was trained for {key}={ck[key]!r}, not {getattr(args, key)!r}")
+        policy_path = args.policy or Path(ck["policy"])
+    else:
+        if args.policy is None:
+            raise ValueError(f"--source {args.source} needs --policy (the frozen single-keypoint policy)")
+        policy_path = args.policy
+    targs = T.Args(env_id=args.env_id, policy=policy_path, handle_family=args.handle_family)
+    T._validate(targs)
+    policy, meta = T.load_frozen_policy(targs)
+    name = meta["keypoints"].split(":", 1)[1]
+    results = []
+    for v in tqdm(range(args.variations), desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
+        if args.source == "learned":
+            net = KeypointNet(num_keypoints=1)
+            net.load_state_dict(ck["net"])
+            net.eval()
+            res = T.evaluate_greedy(targs, net, policy, [v], seed=args.seed)["results"][0]
+        else:
+            provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
+            env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
+                                    handle_family=args.handle_family)
+            obs, _ = env.reset(seed=args.seed + v)
+            done, success, ret, steps = False, False, 0.0, 0
+            while not done:
+                action, _ = policy.predict(obs, deterministic=True)
+                obs, reward, terminated, truncated, info = env.step(action)
+                ret += float(reward)
+                steps += 1
+                success = success or bool(np.asarray(info.get("success", False)).item())
+                done = bool(terminated or truncated)
+            env.close()
+            res = {"variation": v, "success": success, "return": round(ret, 3), "steps": steps}
+        results.append(res)
+    out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name,
+           "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
+           "success_rate": float(np.mean([r["success"] for r in results])), "results": results}
+    print(f"{args.env_id} {args.handle_family or ''} {args.source}: success {out['success_rate']:.3f} over {len(results)} held-out variations")
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

@@ -1,0 +1,326 @@
+"""Learn where a frozen task policy's keypoint should be, from task reward alone (REINFORCE).
+
+    python baselines/train_keypoints_reinforce.py --env-id TAC-DoorOpen-v1 --handle-family config_a \\
+        --policy runs/TAC-DoorOpen-v1/tac_keypoints_axes-ground_truth:handle_top/seed0/final.zip --seed 0
+    python baselines/train_keypoints_reinforce.py --env-id TAC-BlockTumble-v1 \\
+        --policy runs/TAC-BlockTumble-v1/tac_keypoints_axes-ground_truth:top_center_2/seed0/final.zip
+
+The policy is a single-keypoint TAC (Keypoints+Axes) policy trained by ``train_ppo.py`` with
+``--keypoints ground_truth:<name>``; it stays frozen. ψθ (``tac_maniskill.reinforce``) sees the
+task's 128×128 policy camera at each reset and samples the keypoint's superpixel; the policy
+runs the episode with that target; the return trains ψθ by REINFORCE with a baseline (paper
+V-B, appendix C: Adam lr 1e-3, ×0.3 at iterations 200 and 1000, 24 episodes per iteration).
+Training episodes use the family's train split; every ``--eval-every`` iterations the greedy
+keypoint (most likely cell) is evaluated on the held-out test variations.
+
+Writes under ``<run-dir>/<env id>[-<family>]/seed<k>/``: ``checkpoints/latest.pt`` (ψθ,
+optimiser, schedule, baseline, RNG; every ``--checkpoint-every`` iterations, atomically),
+``state.json`` (per-iteration mean return and sampled success, evaluations, wall time),
+``tb/`` (TensorBoard), ``final.pt`` + ``final.json`` when done, and PNGs: ``curve.png``
+(success vs iteration) and ``keypoints.png`` (the greedy keypoint and ψθ's heat map on test
+images). ``--resume`` continues an interrupted run from its last checkpoint (at most one
+checkpoint interval lost); a finished or unfinished run is not overwritten without
+``--resume`` or ``--force``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import torch
+import tyro
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from evaluate import checkpoint_metadata  # noqa: E402
+
+from tac_maniskill.reinforce.keypoint_net import KeypointNet  # noqa: E402
+from tac_maniskill.reinforce.learned_provider import LearnedKeypoints, image_to_input  # noqa: E402
+from tac_maniskill.reinforce.reinforce import (  # noqa: E402
+    BASELINES,
+    PAPER_EPISODES_PER_ITERATION,
+    PAPER_LR,
+    PAPER_LR_DECAY,
+    PAPER_MILESTONES,
+    ReturnBaseline,
+    make_optimizer,
+    reinforce_loss,
+)
+from tac_maniskill.training import ENV_IDS, make_policy_env  # noqa: E402
+
+
+@dataclass
+class Args:
+    env_id: str = "TAC-DoorOpen-v1"
+    policy: Path = Path("assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single.zip")
+    """the frozen single-keypoint task policy (SB3 zip with its run metadata)"""
+    handle_family: Optional[str] = None
+    """door only: the new handle family to learn keypoints for (config_a, config_b, simple, complex)"""
+    iterations: int = 1200
+    episodes_per_iteration: int = PAPER_EPISODES_PER_ITERATION
+    lr: float = PAPER_LR
+    milestones: tuple[int, ...] = PAPER_MILESTONES
+    lr_decay: float = PAPER_LR_DECAY
+    baseline: str = "batch"
+    """batch (leave-one-out mean of the iteration), ema, or none"""
+    eval_every: int = 25
+    """iterations between held-out evaluations (greedy keypoint, one episode per test variation)"""
+    eval_variations: int = 15
+    checkpoint_every: int = 1
+    run_dir: Path = Path("runs/reinforce")
+    seed: int = 0
+    threads: int = 2
+    resume: bool = False
+    force: bool = False
+
+
+def run_path(args: Args) -> Path:
+    name = args.env_id + (f"-{args.handle_family}" if args.handle_family else "")
+    return args.run_dir / name / f"seed{args.seed}"
+
+
+def load_frozen_policy(args: Args):
+    """The SB3 policy and its metadata; errors for another task or a policy that is not a
+    single-keypoint TAC (Keypoints+Axes) policy."""
+    if not args.policy.exists():
+        raise FileNotFoundError(f"policy {args.policy} does not exist (train one with train_ppo.py --keypoints ground_truth:<name>)")
+    meta = checkpoint_metadata(args.policy)
+    if meta["env_id"] != args.env_id:
+        raise ValueError(f"policy {args.policy} was trained on {meta['env_id']}, not {args.env_id}")
+    if meta["method"] != "tac_keypoints_axes":
+        raise ValueError(f"policy {args.policy} uses method {meta['method']!r}; REINFORCE needs a tac_keypoints_axes policy")
+    kp = str(meta.get("keypoints", ""))
+    names = kp.split(":", 1)[1].split(",") if kp.startswith("ground_truth:") else []
+    if len(names) != 1:
+        raise ValueError(f"policy {args.policy} was trained with keypoints {kp!r}; REINFORCE needs a single-keypoint policy (ground_truth:<name>)")
+    from stable_baselines3 import PPO
+
+    return PPO.load(args.policy, device="cpu"), meta
+
+
+def _validate(args: Args) -> None:
+    if args.env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {args.env_id!r}; allowed {list(ENV_IDS)}")
+    if args.handle_family is not None and args.env_id != "TAC-DoorOpen-v1":
+        raise ValueError(f"handle_family is only for TAC-DoorOpen-v1, not {args.env_id}")
+    for name in ("iterations", "eval_every", "checkpoint_every", "eval_variations"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"{name}={getattr(args, name)} must be >= 1")
+    if args.episodes_per_iteration < 2:
+        raise ValueError(f"episodes_per_iteration={args.episodes_per_iteration} must be >= 2")
+    if args.baseline not in BASELINES:
+        raise ValueError(f"baseline={args.baseline!r}: allowed {list(BASELINES)}")
+
+
+def make_env(args: Args, provider: LearnedKeypoints, split: str, variation: int | None = None):
+    return make_policy_env(args.env_id, "tac_keypoints_axes", split=split, variation=variation, keypoints=provider,
+                           handle_family=args.handle_family)
+
+
+def run_episode(env, policy, provider: LearnedKeypoints, seed: int) -> dict:
+    """One episode with the frozen policy; the provider samples the keypoint at reset."""
+    obs, _ = env.reset(seed=seed)
+    sample = provider.last
+    done, ret, success, steps = False, 0.0, False, 0
+    while not done:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        ret += float(reward)
+        steps += 1
+        success = success or bool(np.asarray(info.get("success", False)).item())
+        done = bool(terminated or truncated)
+    return {"return": ret, "success": success, "steps": steps, "sample": sample}
+
+
+def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int = 0, keep_samples: bool = False) -> dict:
+    """Greedy-keypoint success on held-out test variations (one episode each)."""
+    provider = LearnedKeypoints(net, mode="greedy")
+    results, samples = [], []
+    for v in variations:
+        env = make_env(args, provider, split="test", variation=v)
+        r = run_episode(env, policy, provider, seed=seed + v)
+        env.close()
+        results.append({"variation": int(v), "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"],
+                        "cell": int(r["sample"].cells[0, 0]), "on_object": bool(r["sample"].on_object[0, 0]),
+                        "point": [round(float(x), 4) for x in r["sample"].points[0, 0]]})
+        if keep_samples:
+            samples.append(r["sample"])
+    out = {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
+    if keep_samples:
+        out["samples"] = samples
+    return out
+
+
+def save_checkpoint(path: Path, net, opt, sched, baseline: ReturnBaseline, gen: torch.Generator, iteration: int) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "baseline": baseline.state_dict(),
+                "generator": gen.get_state(), "iteration": iteration, "num_keypoints": net.num_keypoints}, tmp)
+    tmp.replace(path)
+
+
+def write_json(path: Path, data) -> None:
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(path)
+
+
+def plot_curve(state: dict, path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    it = [h["iteration"] for h in state["history"]]
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    ax.plot(it, [h["success"] for h in state["history"]], label="sampled keypoints (train)", alpha=0.7)
+    if state["evals"]:
+        ax.plot([e["iteration"] for e in state["evals"]], [e["success_rate"] for e in state["evals"]], "o-", label="greedy keypoint (held-out)")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("success")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def plot_keypoints(net: KeypointNet, samples, results, path: Path, title: str, n: int = 6) -> None:
+    """Test images with ψθ's heat map and the greedy cell (green: the episode succeeded)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = min(n, len(samples))
+    fig, axes = plt.subplots(2, n, figsize=(2.2 * n, 4.6), squeeze=False)
+    for i in range(n):
+        s, r = samples[i], results[i]
+        with torch.no_grad():
+            probs = net(image_to_input(s.rgb)).flatten(2).softmax(-1)[0, 0].reshape(32, 32)
+        cell = int(s.cells[0, 0])
+        cy, cx = divmod(cell, 32)
+        for row, img in ((0, s.rgb[0].numpy()), (1, None)):
+            ax = axes[row, i]
+            if img is not None:
+                ax.imshow(img)
+                ax.add_patch(plt.Rectangle((cx * 4 - 0.5, cy * 4 - 0.5), 4, 4, fill=False, lw=2, ec="lime" if r["success"] else "red"))
+                ax.set_title(f"v{r['variation']} {'ok' if r['success'] else 'fail'}", fontsize=8)
+            else:
+                ax.imshow(probs.numpy(), cmap="magma")
+                ax.set_title("ψθ softmax", fontsize=8)
+            ax.axis("off")
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(args: Args) -> Path:
+    _validate(args)
+    torch.set_num_threads(args.threads)
+    out = run_path(args)
+    state_path = out / "state.json"
+    if state_path.exists() and not (args.resume or args.force):
+        status = "finished" if json.loads(state_path.read_text()).get("finished") else "unfinished"
+        raise FileExistsError(f"{out} already holds a {status} run; pass --resume to continue it or --force to start over")
+    if args.force and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    policy, meta = load_frozen_policy(args)
+
+    torch.manual_seed(args.seed)
+    net = KeypointNet(num_keypoints=1)
+    opt, sched = make_optimizer(net, args.lr, args.milestones, args.lr_decay)
+    baseline = ReturnBaseline(args.baseline)
+    gen = torch.Generator().manual_seed(args.seed)
+    ckpt = out / "checkpoints" / "latest.pt"
+    if args.resume and ckpt.exists():
+        state = json.loads(state_path.read_text())
+        if state.get("finished"):
+            print(f"{out} is already finished ({state['iteration']} iterations)")
+            return out
+        c = torch.load(ckpt, weights_only=False)
+        net.load_state_dict(c["net"])
+        opt.load_state_dict(c["opt"])
+        sched.load_state_dict(c["sched"])
+        baseline.load_state_dict(c["baseline"])
+        gen.set_state(c["generator"])
+        start = c["iteration"]
+        # the history may run ahead of the checkpoint after a kill: keep what the checkpoint saw
+        state["history"] = [h for h in state["history"] if h["iteration"] <= start]
+        state["evals"] = [e for e in state["evals"] if e["iteration"] <= start]
+        print(f"resuming {out} at iteration {start}")
+    else:
+        start = 0
+        state = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
+                 "policy_meta": meta, "iteration": 0, "history": [], "evals": [], "finished": False, "wall_s": 0.0}
+        write_json(state_path, state)
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(out / "tb"))
+    provider = LearnedKeypoints(net, mode="sample", generator=gen)
+    env = make_env(args, provider, split="train")
+    title = f"{args.env_id} {args.handle_family or ''} seed {args.seed}"
+    t_start = time.time() - state["wall_s"]
+    bar = tqdm(range(start, args.iterations), initial=start, total=args.iterations, desc=f"REINFORCE {title}")
+    for it in bar:
+        net.eval()
+        episodes = [run_episode(env, policy, provider, seed=args.seed * 1_000_003 + it * 1000 + e) for e in range(args.episodes_per_iteration)]
+        returns = torch.tensor([e["return"] for e in episodes], dtype=torch.float32)
+        rgb = torch.cat([e["sample"].rgb for e in episodes])
+        cells = torch.cat([e["sample"].cells for e in episodes])
+        net.train()
+        loss = reinforce_loss(net(image_to_input(rgb)), cells, returns, baseline(returns))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+        success = float(np.mean([e["success"] for e in episodes]))
+        on_object = float(torch.cat([e["sample"].on_object for e in episodes]).float().mean())
+        entry = {"iteration": it + 1, "mean_return": round(float(returns.mean()), 3), "success": success,
+                 "on_object": on_object, "loss": round(loss.item(), 5), "lr": opt.param_groups[0]["lr"]}
+        state["history"].append(entry)
+        for k in ("mean_return", "success", "on_object", "loss", "lr"):
+            writer.add_scalar(f"train/{k}", entry[k], it + 1)
+        bar.set_postfix(ret=entry["mean_return"], succ=success)
+        if (it + 1) % args.eval_every == 0 or it + 1 == args.iterations:
+            net.eval()
+            res = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed)
+            state["evals"].append({"iteration": it + 1, "success_rate": res["success_rate"], "wall_s": round(time.time() - t_start, 1)})
+            writer.add_scalar("eval/success_rate", res["success_rate"], it + 1)
+        state["iteration"] = it + 1
+        state["wall_s"] = round(time.time() - t_start, 1)
+        if (it + 1) % args.checkpoint_every == 0 or it + 1 == args.iterations:
+            save_checkpoint(ckpt, net, opt, sched, baseline, gen, it + 1)
+            write_json(state_path, state)
+            plot_curve(state, out / "curve.png", title)
+    bar.close()
+    env.close()
+    writer.close()
+    net.eval()
+    final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
+    plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")
+    torch.save({"net": net.state_dict(), "num_keypoints": 1, "env_id": args.env_id, "handle_family": args.handle_family,
+                "policy": str(args.policy), "iterations": state["iteration"]}, out / "final.pt")
+    write_json(out / "final.json", {"env_id": args.env_id, "handle_family": args.handle_family, "seed": args.seed,
+                                    "policy": str(args.policy), "iterations": state["iteration"], "wall_s": state["wall_s"],
+                                    "eval": final})
+    state["finished"] = True
+    write_json(state_path, state)
+    plot_curve(state, out / "curve.png", title)
+    print(f"done: {out} held-out success {final['success_rate']:.2f} after {state['iteration']} iterations ({state['wall_s'] / 60:.1f} min)")
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

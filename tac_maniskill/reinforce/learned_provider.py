@@ -1,0 +1,101 @@
+"""Keypoints sampled from ψθ (:class:`KeypointNet`): the keypoint provider REINFORCE trains.
+
+At each reset the provider renders the task's policy camera (128×128 RGB, depth, segmentation),
+runs ψθ, picks one 32×32 cell per keypoint — sampled from the softmax (``mode="sample"``,
+training) or its most likely cell (``mode="greedy"``, evaluation) — and lifts the cell to the
+mean 3D point of its object pixels (:func:`superpixel_points`; a cell without object pixels
+falls back to the mean of all object pixels and is flagged in ``last.on_object``). It plugs into
+``TACWrapper(keypoints=...)`` like any provider (``refresh = "reset"``).
+
+It keeps what REINFORCE needs: the images it saw and the cells it chose (``last``), so the
+trainer can recompute ``log πθ(cell | image)`` with gradients in one batch after the episodes
+(the rollouts themselves run without autograd).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from tac_maniskill.keypoints.capture import render_camera
+from tac_maniskill.keypoints.geometry import DEFAULT_MAX_DEPTH, backproject, camera_to_world, pixel_centres
+from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet, superpixel_points
+
+MODES = ("sample", "greedy")
+
+__all__ = ["MODES", "KeypointSample", "LearnedKeypoints", "image_to_input", "world_points_image"]
+
+
+@dataclass
+class KeypointSample:
+    rgb: torch.Tensor  #: (B, 128, 128, 3) uint8, the image ψθ saw
+    cells: torch.Tensor  #: (B, K) long, chosen flat cell indices in [0, 1024)
+    points: torch.Tensor  #: (B, K, 3) world, m
+    on_object: torch.Tensor  #: (B, K) bool: the cell held object pixels
+    mask: torch.Tensor  #: (B, 128, 128) bool object pixels
+
+
+def image_to_input(rgb: torch.Tensor) -> torch.Tensor:
+    """(B, H, W, 3) uint8 → (B, 3, H, W) float in [0, 1], ψθ's input."""
+    return rgb.permute(0, 3, 1, 2).float() / 255.0
+
+
+def world_points_image(depth: torch.Tensor, K: torch.Tensor, E: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Every pixel of (B, H, W) depth images (m) lifted to world points (B, H, W, 3), and the
+    (B, H, W) mask of pixels with a valid depth."""
+    b, h, w = depth.shape
+    v, u = torch.meshgrid(torch.arange(h), torch.arange(w), indexing="ij")
+    uv = pixel_centres(torch.stack([u.reshape(-1), v.reshape(-1)], dim=1))
+    out = torch.empty(b, h * w, 3)
+    for i in range(b):
+        out[i] = camera_to_world(backproject(uv, depth[i].reshape(-1), K[i]), E[i])
+    valid = (depth > 0) & (depth < DEFAULT_MAX_DEPTH) & torch.isfinite(depth)
+    return out.reshape(b, h, w, 3), valid
+
+
+class LearnedKeypoints:
+    """Provider ``(env, obs) -> (num_envs, K, 3)`` from ψθ (see the module docstring).
+
+    Args:
+        net: the keypoint network (its ``num_keypoints`` outputs are the provider's keypoints).
+        mode: "sample" (from the softmax; training) or "greedy" (the most likely cell).
+        camera: the env camera to render.
+        generator: torch generator for the sampling (reproducible rollouts).
+    """
+
+    refresh = "reset"
+
+    def __init__(self, net: KeypointNet, mode: str = "sample", camera: str = "base_camera", generator: torch.Generator | None = None):
+        if mode not in MODES:
+            raise ValueError(f"mode={mode!r}: allowed {list(MODES)}")
+        self.net = net
+        self.mode = mode
+        self.camera = camera
+        self.generator = generator
+        self.last: KeypointSample | None = None
+
+    @torch.no_grad()
+    def choose(self, rgb: torch.Tensor) -> torch.Tensor:
+        """Cells (B, K) for (B, 128, 128, 3) uint8 images."""
+        logits = self.net(image_to_input(rgb)).flatten(2)  # (B, K, 1024)
+        if self.mode == "greedy":
+            return logits.argmax(-1)
+        probs = logits.softmax(-1)
+        b, k, n = probs.shape
+        return torch.multinomial(probs.reshape(b * k, n), 1, generator=self.generator).reshape(b, k)
+
+    def __call__(self, env, obs=None) -> torch.Tensor:
+        cam = render_camera(env, self.camera)
+        rgb = cam["rgb"].cpu()
+        if rgb.shape[1:3] != (GRID * 4, GRID * 4):
+            raise ValueError(f"camera {self.camera!r} gives {tuple(rgb.shape[1:3])} images; ψθ needs 128×128")
+        cells = self.choose(rgb)
+        points, valid = world_points_image(cam["depth"].cpu(), cam["K"].cpu(), cam["E"].cpu())
+        mask = cam["mask"].cpu()
+        targets, ok = superpixel_points(points, valid & mask, cells)
+        self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask)
+        return targets.to(env.device)
+
+    def __repr__(self) -> str:
+        return f"LearnedKeypoints(mode={self.mode!r}, keypoints={self.net.num_keypoints})"

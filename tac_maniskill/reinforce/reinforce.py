@@ -1,0 +1,83 @@
+"""REINFORCE for ψθ with a frozen task policy (paper V-B, appendix C).
+
+One iteration: for each of N episodes ψθ samples the keypoint cells c ~ πθ(· | image) at reset,
+the frozen policy runs the episode with those targets, and the episode return R is recorded.
+The loss is
+
+    L(θ) = −(1/N) Σ_n (R_n − b) · Σ_k log πθ(c_{n,k} | image_n)
+
+with the baseline b_n the mean return of the iteration's *other* episodes (``baseline="batch"``,
+the default: leave-one-out, so b_n does not depend on c_n and the gradient stays unbiased) or an
+exponential moving average of past iterations' mean returns (``"ema"``); either lowers the
+gradient's variance. Adam, lr 1e-3, ×0.3 at iterations 200 and
+1000 (:func:`make_optimizer`).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from tac_maniskill.reinforce.keypoint_net import KeypointNet
+
+BASELINES = ("batch", "ema", "none")
+PAPER_LR = 1e-3
+PAPER_MILESTONES = (200, 1000)
+PAPER_LR_DECAY = 0.3
+PAPER_EPISODES_PER_ITERATION = 24
+
+__all__ = ["BASELINES", "reinforce_loss", "ReturnBaseline", "make_optimizer", "log_prob"]
+
+
+def log_prob(logits: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
+    """Σ_k log πθ(c_k | image): (B, K, 32, 32) logits, (B, K) cells → (B,)."""
+    return torch.log_softmax(logits.flatten(2), dim=-1).gather(-1, cells[..., None]).squeeze(-1).sum(-1)
+
+
+def reinforce_loss(logits: torch.Tensor, cells: torch.Tensor, returns: torch.Tensor, baseline: torch.Tensor | float) -> torch.Tensor:
+    """The REINFORCE surrogate loss (module docstring); its gradient raises the probability of
+    cells whose return beat the baseline. ``returns`` (B,), ``baseline`` a scalar or (B,)."""
+    if returns.shape != cells.shape[:1]:
+        raise ValueError(f"returns {tuple(returns.shape)} must be ({cells.shape[0]},), one per image")
+    advantage = (returns - baseline).detach()
+    return -(advantage * log_prob(logits, cells)).mean()
+
+
+class ReturnBaseline:
+    """The baseline b: ``"batch"`` (per episode, the mean return of the iteration's other
+    episodes), ``"ema"`` (moving average of past iterations' means, decay ``beta``; the first
+    iteration uses its own mean) or ``"none"``. Calling it with the iteration's returns (B,)
+    gives the baseline (B,) for them."""
+
+    def __init__(self, kind: str = "batch", beta: float = 0.9):
+        if kind not in BASELINES:
+            raise ValueError(f"baseline={kind!r}: allowed {list(BASELINES)}")
+        if not 0.0 <= beta < 1.0:
+            raise ValueError(f"beta={beta} must be in [0, 1)")
+        self.kind, self.beta = kind, beta
+        self.value: float | None = None
+
+    def __call__(self, returns: torch.Tensor) -> torch.Tensor:
+        n = returns.shape[0]
+        mean = float(returns.mean())
+        if self.kind == "none":
+            return torch.zeros_like(returns)
+        if self.kind == "batch":
+            if n < 2:
+                raise ValueError("the batch baseline needs at least 2 episodes per iteration")
+            return (returns.sum() - returns) / (n - 1)
+        b = mean if self.value is None else self.value
+        self.value = mean if self.value is None else self.beta * self.value + (1 - self.beta) * mean
+        return torch.full_like(returns, b)
+
+    def state_dict(self) -> dict:
+        return {"kind": self.kind, "beta": self.beta, "value": self.value}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.kind, self.beta, self.value = state["kind"], state["beta"], state["value"]
+
+
+def make_optimizer(net: KeypointNet, lr: float = PAPER_LR, milestones=PAPER_MILESTONES, decay: float = PAPER_LR_DECAY):
+    """Adam with the paper's step schedule (stepped once per iteration)."""
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(milestones), gamma=decay)
+    return opt, sched

@@ -1,0 +1,167 @@
+"""REINFORCE for ψθ: the loss and baselines, the learned keypoint provider in a real scene, and
+the trainer end to end (bad input, a short run, kill-free resume, evaluation)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+import torch
+
+import tac_maniskill  # noqa: F401
+from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet
+from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
+from tac_maniskill.reinforce.reinforce import ReturnBaseline, log_prob, make_optimizer, reinforce_loss
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "baselines"))
+import evaluate_keypoints  # noqa: E402
+import train_keypoints_reinforce as T  # noqa: E402
+import train_ppo  # noqa: E402
+
+
+def test_log_prob_sums_over_keypoints():
+    logits = torch.zeros(2, 3, GRID, GRID)
+    cells = torch.zeros(2, 3, dtype=torch.long)
+    torch.testing.assert_close(log_prob(logits, cells), torch.full((2,), 3 * -torch.log(torch.tensor(1024.0))))
+
+
+def test_gradient_step_favours_cells_that_beat_the_baseline():
+    torch.manual_seed(0)
+    logits = torch.zeros(4, 1, GRID, GRID, requires_grad=True)
+    cells = torch.tensor([[10], [10], [500], [500]])
+    returns = torch.tensor([5.0, 5.0, -5.0, -5.0])
+    loss = reinforce_loss(logits, cells, returns, ReturnBaseline("batch")(returns))
+    loss.backward()
+    with torch.no_grad():
+        new = logits - 1.0 * logits.grad
+    p = new.flatten(2).softmax(-1)
+    assert (p[:, 0, 10] > 1 / 1024).all() and (p[:, 0, 500] < 1 / 1024).all()
+
+
+def test_baselines():
+    r = torch.tensor([1.0, 2.0, 3.0])
+    torch.testing.assert_close(ReturnBaseline("batch")(r), torch.tensor([2.5, 2.0, 1.5]))  # leave-one-out
+    assert ReturnBaseline("none")(r).abs().sum() == 0
+    ema = ReturnBaseline("ema", beta=0.5)
+    torch.testing.assert_close(ema(r), torch.full((3,), 2.0))  # first iteration: its own mean
+    torch.testing.assert_close(ema(torch.tensor([4.0, 4.0, 4.0])), torch.full((3,), 2.0))  # then the past
+    assert ema.value == pytest.approx(3.0)
+    with pytest.raises(ValueError, match="allowed"):
+        ReturnBaseline("median")
+    with pytest.raises(ValueError, match="at least 2"):
+        ReturnBaseline("batch")(torch.tensor([1.0]))
+    with pytest.raises(ValueError, match="one per image"):
+        reinforce_loss(torch.zeros(2, 1, GRID, GRID), torch.zeros(2, 1, dtype=torch.long), torch.zeros(3), 0.0)
+
+
+def test_paper_schedule():
+    net = KeypointNet()
+    opt, sched = make_optimizer(net)
+    lrs = []
+    for _ in range(1001):
+        lrs.append(opt.param_groups[0]["lr"])
+        opt.step()
+        sched.step()
+    assert lrs[0] == pytest.approx(1e-3) and lrs[200] == pytest.approx(3e-4) and lrs[1000] == pytest.approx(9e-5)
+
+
+def test_learned_provider_lifts_the_chosen_cell_onto_the_object():
+    env = gym.make("TAC-BlockTumble-v1", obs_mode="state", split="test", variation=0)
+    env.reset(seed=0)
+    net = KeypointNet()
+    provider = LearnedKeypoints(net, mode="greedy")
+    u = env.unwrapped
+    pts = provider(u)
+    assert pts.shape == (1, 1, 3) and torch.isfinite(pts).all()
+    s = provider.last
+    assert s.rgb.shape == (1, 128, 128, 3) and s.rgb.dtype == torch.uint8 and s.mask.any()
+    # force the network's choice onto an object pixel's cell: the lift lands on the block
+    v, c = torch.nonzero(s.mask[0])[len(torch.nonzero(s.mask[0])) // 2].tolist()
+    cell = (v // 4) * GRID + (c // 4)
+    provider.choose = lambda rgb: torch.tensor([[cell]])
+    pts = provider(u)
+    assert bool(provider.last.on_object[0, 0])
+    block_centre = u.block.pose.p[0]
+    assert (pts[0, 0] - block_centre).norm() < 0.15  # on the block (sides <= 16 cm)
+    torch.manual_seed(1)
+    net = KeypointNet()
+    draws = [LearnedKeypoints(net, mode="sample", generator=torch.Generator().manual_seed(s)) for s in (0, 0, 1)]
+    cells = []
+    for d in draws:
+        d(u)
+        cells.append(int(d.last.cells[0, 0]))
+    assert cells[0] == cells[1]  # same generator seed, same sample
+    with pytest.raises(ValueError, match="mode='best'"):
+        LearnedKeypoints(KeypointNet(), mode="best")
+    env.close()
+
+
+@pytest.fixture(scope="module")
+def single_keypoint_policy(tmp_path_factory):
+    """A (barely trained) single-keypoint block policy: enough to drive the REINFORCE loop."""
+    run_dir = tmp_path_factory.mktemp("ppo")
+    out = train_ppo.main(train_ppo.Args(env_id="TAC-BlockTumble-v1", method="tac_keypoints_axes", keypoints="ground_truth:top_center_2",
+                                        total_steps=120, num_envs=1, run_dir=run_dir, checkpoint_every=120, eval_every=120,
+                                        eval_variations=1))
+    return out / "final.zip"
+
+
+def test_trainer_refuses_bad_input(tmp_path, single_keypoint_policy):
+    with pytest.raises(ValueError, match="unknown env id"):
+        T.main(T.Args(env_id="TAC-Juggle-v1", policy=single_keypoint_policy, run_dir=tmp_path))
+    with pytest.raises(ValueError, match="was trained on TAC-BlockTumble-v1"):
+        T.main(T.Args(env_id="TAC-DoorOpen-v1", policy=single_keypoint_policy, run_dir=tmp_path))
+    with pytest.raises(ValueError, match="handle_family is only for"):
+        T.main(T.Args(env_id="TAC-BlockTumble-v1", handle_family="config_a", policy=single_keypoint_policy, run_dir=tmp_path))
+    with pytest.raises(ValueError, match="episodes_per_iteration=1"):
+        T.main(T.Args(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=tmp_path, episodes_per_iteration=1))
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        T.main(T.Args(env_id="TAC-BlockTumble-v1", policy=tmp_path / "none.zip", run_dir=tmp_path))
+
+
+def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
+    kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=tmp_path, episodes_per_iteration=2,
+              eval_every=2, eval_variations=1, threads=1)
+    # a run stopped after one iteration (as if killed) ...
+    with pytest.raises(KeyboardInterrupt):
+        real = T.run_episode
+        calls = {"n": 0}
+
+        def stop_after_one_iteration(*a, **k):
+            calls["n"] += 1
+            if calls["n"] > 2:
+                raise KeyboardInterrupt
+            return real(*a, **k)
+
+        T.run_episode = stop_after_one_iteration
+        try:
+            T.main(T.Args(iterations=2, **kw))
+        finally:
+            T.run_episode = real
+    out = T.run_path(T.Args(**kw))
+    state = json.loads((out / "state.json").read_text())
+    assert state["iteration"] == 1 and not state["finished"] and len(state["history"]) == 1
+    with pytest.raises(FileExistsError, match="unfinished run"):
+        T.main(T.Args(iterations=2, **kw))
+    # ... resumes from its checkpoint and finishes
+    T.main(T.Args(iterations=2, resume=True, **kw))
+    state = json.loads((out / "state.json").read_text())
+    assert state["finished"] and [h["iteration"] for h in state["history"]] == [1, 2]
+    assert state["evals"][-1]["iteration"] == 2
+    for png in ("curve.png", "keypoints.png"):
+        assert (out / png).stat().st_size > 1000
+    final = json.loads((out / "final.json").read_text())
+    assert 0.0 <= final["eval"]["success_rate"] <= 1.0
+    res = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", keypoint_net=out / "final.pt", variations=1,
+                                                          out=tmp_path / "e.json"))
+    assert res["source"] == "learned" and res["keypoint"] == "top_center_2"
+    assert json.loads((tmp_path / "e.json").read_text())["success_rate"] == res["success_rate"]
+    with pytest.raises(ValueError, match="was trained for env_id"):
+        evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-DoorOpen-v1", keypoint_net=out / "final.pt", variations=1))
+    gt = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
+                                                         policy=single_keypoint_policy, variations=1))
+    assert gt["source"] == "ground_truth" and len(gt["results"]) == 1
