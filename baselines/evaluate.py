@@ -65,7 +65,7 @@ def main(args: Args) -> dict:
 
     model = PPO.load(args.checkpoint, device="cpu")
     res = evaluate_policy(model, args.env_id, method, range(args.variations), args.episodes_per_variation, seed=args.seed,
-                          keypoints=keypoints, handle_family=args.handle_family, video_path=args.video, progress=True)
+                          keypoints=keypoints, priority_levels=meta.get("priority_levels"), handle_family=args.handle_family, video_path=args.video, progress=True)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
            "handle_family": args.handle_family, "keypoints": keypoints, **res}
     print(f"{args.env_id} {method}: success {res['success_rate']:.3f} over {len(res['results'])} episodes")

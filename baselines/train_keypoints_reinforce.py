@@ -270,6 +270,9 @@ def main(args: Args) -> Path:
     writer = SummaryWriter(str(out / "tb"))
     provider = LearnedKeypoints(net, mode="sample", generator=gen)
     env = make_env(args, provider, split="train")
+    if env.action_space != policy.action_space or env.observation_space.shape != policy.observation_space.shape:
+        raise ValueError(f"policy {args.policy} acts in {policy.action_space} on observations {policy.observation_space.shape}; "
+                         f"this env gives {env.action_space} and {env.observation_space.shape}")
     title = f"{args.env_id} {args.handle_family or ''} seed {args.seed}"
     t_start = time.time() - state["wall_s"]
     bar = tqdm(range(start, args.iterations), initial=start, total=args.iterations, desc=f"REINFORCE {title}")

@@ -51,6 +51,8 @@ class Args:
     ground_truth, or ground_truth:<name>[,<name>...] (a subset of the semantic points, e.g.
     ground_truth:handle_top for a single-keypoint policy); runs with another provider than
     descriptor are filed as ``<method>-<keypoints>``"""
+    priority_levels: Optional[int] = None
+    """TAC methods: controllers composed per step; default the task's (training.PRIORITY_LEVELS)"""
     ent_coef: Optional[float] = None
     resume: bool = False
     force: bool = False
@@ -58,7 +60,7 @@ class Args:
 
 
 def run_path(args: Args) -> Path:
-    return args.run_dir / args.env_id / method_label(args.method, args.keypoints) / f"seed{args.seed}"
+    return args.run_dir / args.env_id / method_label(args.method, args.keypoints, args.env_id, args.priority_levels) / f"seed{args.seed}"
 
 
 def _validate(args: Args) -> int:
@@ -69,6 +71,8 @@ def _validate(args: Args) -> int:
         raise ValueError(f"total_steps={total} must be positive")
     if not (args.keypoints in ("descriptor", "ground_truth") or args.keypoints.startswith("ground_truth:")):
         raise ValueError(f"keypoints={args.keypoints!r}: allowed 'descriptor', 'ground_truth' or 'ground_truth:<name>[,<name>...]'")
+    if args.priority_levels is not None and args.priority_levels < 1:
+        raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
         raise ValueError(f"num_envs={args.num_envs} must be >= 1")
     if args.checkpoint_every <= 0 or args.eval_every <= 0:
@@ -118,7 +122,8 @@ def save_checkpoint(model, out: Path, state: dict) -> None:
 
 
 def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
-    res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), keypoints=args.keypoints, seed=args.seed)
+    res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), keypoints=args.keypoints, seed=args.seed,
+                          priority_levels=args.priority_levels)
     entry = {"env_steps": int(model.num_timesteps), "success_rate": res["success_rate"], "wall_s": round(time.time() - state["start_time"], 1)}
     state.setdefault("evals", []).append(entry)
     logger.record("eval/success_rate", res["success_rate"])
@@ -149,7 +154,8 @@ def main(args: Args) -> Path:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     hp = PAPER_PPO[args.env_id]
-    env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS)
+    env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS,
+                      priority_levels=args.priority_levels)
     fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
     venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
     venv.seed(args.seed)
@@ -185,7 +191,7 @@ def main(args: Args) -> Path:
     state["env_id"], state["method"], state["seed"] = args.env_id, args.method, args.seed
     write_json(state_path, state)
     write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
-                                    "env_steps": int(model.num_timesteps)})
+                                    "priority_levels": args.priority_levels, "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
     return out

@@ -41,23 +41,34 @@ KEYPOINT_METHODS = ("tac_keypoints", "tac_keypoints_axes")
 DEFAULT_KEYPOINTS = "descriptor"
 
 
-def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS) -> str:
+def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | None = None, priority_levels: int | None = None) -> str:
     """The name a run is filed and reported under: the method, with ``-<provider>`` appended
     when a keypoint method uses another provider than the default (e.g.
-    ``tac_keypoints_axes-ground_truth``)."""
+    ``tac_keypoints_axes-ground_truth``) and ``-L<n>`` when a TAC method composes another number
+    of priority levels than the task's default (:data:`PRIORITY_LEVELS`)."""
     check_method(method)
+    label = method
     if method in KEYPOINT_METHODS and keypoints != DEFAULT_KEYPOINTS:
-        return f"{method}-{keypoints}"
-    return method
+        label += f"-{keypoints}"
+    if method != "ee_space" and priority_levels is not None and env_id is not None and priority_levels != PRIORITY_LEVELS[env_id]:
+        label += f"-L{priority_levels}"
+    return label
 
 
-def parse_method_label(label: str) -> tuple[str, str]:
-    """Inverse of :func:`method_label`: ``(method, keypoints)``; ValueError for an unknown label."""
-    method, _, keypoints = label.partition("-")
+def parse_method_label(label: str) -> tuple[str, str, int | None]:
+    """Inverse of :func:`method_label`: ``(method, keypoints, priority_levels or None for the
+    task default)``; ValueError for an unknown label."""
+    method, *parts = label.split("-")
     check_method(method)
+    levels = None
+    if parts and parts[-1][:1] == "L" and parts[-1][1:].isdigit():
+        levels = int(parts.pop()[1:])
+        if method == "ee_space":
+            raise ValueError(f"{label!r}: ee_space has no priority levels")
+    keypoints = "-".join(parts)
     if keypoints and method not in KEYPOINT_METHODS:
         raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
-    return method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth")
+    return method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels
 
 
 @dataclass(frozen=True)
@@ -175,7 +186,7 @@ def env_factory(**kwargs) -> Callable[[], gym.Env]:
 
 def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_variation: int = 1, seed: int = 0,
                     deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
-                    video_path=None, progress: bool = False) -> dict:
+                    video_path=None, progress: bool = False, priority_levels: int | None = None) -> dict:
     """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return}]}``."""
     import imageio
     from tqdm import tqdm
@@ -185,7 +196,7 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
     items = [(v, e) for v in variations for e in range(episodes_per_variation)]
     for k, (v, e) in enumerate(tqdm(items, desc=f"eval {env_id} {method}", disable=not progress)):
         record = video_path is not None and k == 0
-        env = make_policy_env(env_id, method, split="test", variation=v, keypoints=keypoints,
+        env = make_policy_env(env_id, method, split="test", variation=v, keypoints=keypoints, priority_levels=priority_levels,
                               render_mode="rgb_array" if record else None, handle_family=handle_family)
         obs, info = env.reset(seed=seed + 1000 * e + v)
         done, steps, ret, success = False, 0, 0.0, False
