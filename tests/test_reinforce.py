@@ -165,3 +165,19 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     gt = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                          policy=single_keypoint_policy, variations=1))
     assert gt["source"] == "ground_truth" and len(gt["results"]) == 1
+
+
+def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():
+    env = gym.make("TAC-BlockTumble-v1", obs_mode="state", split="test", variation=0)
+    env.reset(seed=0)
+    u = env.unwrapped
+    provider = LearnedKeypoints(KeypointNet(), mode="greedy")
+    provider(u)
+    mask = provider.last.mask[0]
+    cell_mask = mask.reshape(GRID, 4, GRID, 4).any(3).any(1).flatten()
+    off = int(torch.nonzero(~cell_mask)[0])  # a cell with no block pixel (top-left: table or wall)
+    provider.choose = lambda rgb: torch.tensor([[off]])
+    pts = provider(u)
+    assert not bool(provider.last.on_object[0, 0]) and torch.isfinite(pts).all()
+    assert (pts[0, 0] - u.block.pose.p[0]).norm() > 0.2  # far from the block, not its centroid
+    env.close()

@@ -3,8 +3,10 @@
 At each reset the provider renders the task's policy camera (128×128 RGB, depth, segmentation),
 runs ψθ, picks one 32×32 cell per keypoint — sampled from the softmax (``mode="sample"``,
 training) or its most likely cell (``mode="greedy"``, evaluation) — and lifts the cell to the
-mean 3D point of its object pixels (:func:`superpixel_points`; a cell without object pixels
-falls back to the mean of all object pixels and is flagged in ``last.on_object``). It plugs into
+mean 3D point of its object pixels (:func:`superpixel_points`). A cell without object pixels
+gives the mean point of whatever the cell sees (table, wall), flagged in ``last.on_object``:
+choosing off the object then sends the policy to a wrong target, which is the signal REINFORCE
+learns from (falling back to the object's centroid instead would hide the mistake). It plugs into
 ``TACWrapper(keypoints=...)`` like any provider (``refresh = "reset"``).
 
 It keeps what REINFORCE needs: the images it saw and the cells it chose (``last``), so the
@@ -94,6 +96,9 @@ class LearnedKeypoints:
         points, valid = world_points_image(cam["depth"].cpu(), cam["K"].cpu(), cam["E"].cpu())
         mask = cam["mask"].cpu()
         targets, ok = superpixel_points(points, valid & mask, cells)
+        if not ok.all():
+            anything, _ = superpixel_points(points, valid, cells)  # the cell's own surface, object or not
+            targets = torch.where(ok[..., None], targets, anything)
         self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask)
         return targets.to(env.device)
 
