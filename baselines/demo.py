@@ -36,7 +36,7 @@ import tac_maniskill  # noqa: F401,E402
 from tac_maniskill import assets  # noqa: E402
 from tac_maniskill.assets.preview import render_preview  # noqa: E402
 from tac_maniskill.assets.variations import assets_dir  # noqa: E402
-from tac_maniskill.training import make_policy_env  # noqa: E402
+from tac_maniskill.training import make_policy_env, run_policy_episode  # noqa: E402
 
 TASKS = {"TAC-ButtonPress-v1": ("button_press", "default"), "TAC-BlockTumble-v1": ("block_tumble", "default"), "TAC-DoorOpen-v1": ("door_open", "simple")}
 METHOD = "tac_keypoints_axes"
@@ -67,28 +67,19 @@ def policy_rollout(model, meta: dict, env_id: str, variation: int, seed: int, vi
     """One episode of the shipped policy; returns the result and the keypoint sample (image, found pixels)."""
     env = make_policy_env(env_id, METHOD, split="test", variation=variation, keypoints=meta.get("keypoints", "descriptor"),
                           render_mode="rgb_array" if video is not None else None)
-    obs, _ = env.reset(seed=seed + variation)
+    frames: list = []
+    r = run_policy_episode(env, model, seed + variation, on_step=(lambda: frames.append(_frame(env))) if video is not None else None)
     provider = env.env.provider
     sample = None
     if getattr(provider, "last", None) is not None and getattr(provider, "last_images", None) is not None:
         sample = {"variation": variation, "rgb": provider.last_images["rgb"][0].cpu().numpy(),
                   "pixels": provider.last.pixels[0].cpu().numpy(), "valid": provider.last.valid[0].cpu().numpy()}
-    frames = [_frame(env)] if video is not None else []
-    done, steps, success = False, 0, False
-    while not done:
-        action, _ = model.predict(obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        steps += 1
-        success = success or bool(np.asarray(info.get("success", False)).item())
-        done = bool(terminated or truncated)
-        if video is not None:
-            frames.append(_frame(env))
     env.close()
     if video is not None:
         import imageio
 
         imageio.mimwrite(video, frames, fps=10, macro_block_size=1)
-    return {"variation": variation, "success": success, "steps": steps}, sample
+    return {"variation": variation, "success": r["success"], "steps": r["steps"]}, sample
 
 
 def scripted_rollout(env_id: str, variation: int, seed: int, video: Path | None) -> dict:

@@ -31,6 +31,7 @@ import train_keypoints_reinforce as T  # noqa: E402
 
 from tac_maniskill.keypoints_provider import GroundTruthKeypoints, resolve_provider  # noqa: E402
 from tac_maniskill.reinforce.keypoint_net import KeypointNet  # noqa: E402
+from tac_maniskill.training import run_policy_episode  # noqa: E402
 
 
 @dataclass
@@ -89,17 +90,9 @@ def main(args: Args) -> dict:
             provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
             env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
                                     handle_family=args.handle_family)
-            obs, _ = env.reset(seed=args.seed + v)
-            done, success, ret, steps = False, False, 0.0, 0
-            while not done:
-                action, _ = policy.predict(obs, deterministic=True)
-                obs, reward, terminated, truncated, info = env.step(action)
-                ret += float(reward)
-                steps += 1
-                success = success or bool(np.asarray(info.get("success", False)).item())
-                done = bool(terminated or truncated)
+            r = run_policy_episode(env, policy, args.seed + v)
             env.close()
-            res = {"variation": v, "success": success, "return": round(ret, 3), "steps": steps}
+            res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
         results.append(res)
     out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name,
            "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,

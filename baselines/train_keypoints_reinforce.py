@@ -54,7 +54,7 @@ from tac_maniskill.reinforce.reinforce import (  # noqa: E402
     make_optimizer,
     reinforce_loss,
 )
-from tac_maniskill.training import ENV_IDS, make_policy_env  # noqa: E402
+from tac_maniskill.training import ENV_IDS, make_policy_env, run_policy_episode  # noqa: E402
 
 
 @dataclass
@@ -127,17 +127,8 @@ def make_env(args: Args, provider: LearnedKeypoints, split: str, variation: int 
 
 def run_episode(env, policy, provider: LearnedKeypoints, seed: int) -> dict:
     """One episode with the frozen policy; the provider samples the keypoint at reset."""
-    obs, _ = env.reset(seed=seed)
-    sample = provider.last
-    done, ret, success, steps = False, 0.0, False, 0
-    while not done:
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, info = env.step(action)
-        ret += float(reward)
-        steps += 1
-        success = success or bool(np.asarray(info.get("success", False)).item())
-        done = bool(terminated or truncated)
-    return {"return": ret, "success": success, "steps": steps, "sample": sample}
+    r = run_policy_episode(env, policy, seed)
+    return {**r, "sample": provider.last}
 
 
 def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int = 0, keep_samples: bool = False) -> dict:

@@ -184,6 +184,26 @@ def env_factory(**kwargs) -> Callable[[], gym.Env]:
     return thunk
 
 
+def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = True, on_step: Callable[[], None] | None = None) -> dict:
+    """One episode of an SB3 ``model`` in a :func:`make_policy_env` env: ``{"return", "success",
+    "steps"}`` (policy steps; success if the task succeeded at any step). ``on_step`` is called
+    after the reset and after every step (e.g. to record a video frame)."""
+    obs, _ = env.reset(seed=seed)
+    if on_step is not None:
+        on_step()
+    done, steps, ret, success = False, 0, 0.0, False
+    while not done:
+        action, _ = model.predict(obs, deterministic=deterministic)
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        ret += float(reward)
+        success = success or bool(np.asarray(info.get("success", False)).item())
+        done = bool(terminated or truncated)
+        if on_step is not None:
+            on_step()
+    return {"return": ret, "success": success, "steps": steps}
+
+
 def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_variation: int = 1, seed: int = 0,
                     deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
                     video_path=None, progress: bool = False, priority_levels: int | None = None) -> dict:
@@ -198,19 +218,10 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
         record = video_path is not None and k == 0
         env = make_policy_env(env_id, method, split="test", variation=v, keypoints=keypoints, priority_levels=priority_levels,
                               render_mode="rgb_array" if record else None, handle_family=handle_family)
-        obs, info = env.reset(seed=seed + 1000 * e + v)
-        done, steps, ret, success = False, 0, 0.0, False
-        while not done:
-            action, _ = model.predict(obs, deterministic=deterministic)
-            obs, reward, terminated, truncated, info = env.step(action)
-            steps += 1
-            ret += float(reward)
-            success = success or bool(np.asarray(info.get("success", False)).item())
-            done = bool(terminated or truncated)
-            if record:
-                frames.append(np.asarray(env.render()))
+        r = run_policy_episode(env, model, seed + 1000 * e + v, deterministic,
+                               on_step=(lambda env=env: frames.append(np.asarray(env.render()))) if record else None)
         env.close()
-        results.append({"variation": int(v), "episode": e, "success": success, "steps": steps, "return": round(ret, 3)})
+        results.append({"variation": int(v), "episode": e, "success": r["success"], "steps": r["steps"], "return": round(r["return"], 3)})
     if video_path is not None and frames:
         imageio.mimsave(video_path, [f[0] if f.ndim == 4 else f for f in frames], fps=10)
     return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
