@@ -37,6 +37,14 @@ and axes then follow them within 0.1 s). The ground-truth provider can do every 
 A plain callable provider counts as expensive: reset only, unless it declares ``refresh``.
 TAC (Manual) always uses the ground-truth targets.
 
+**Tracking.** A provider that only runs at reset (one camera image: the descriptors, ψθ) gives
+points that the object then carries away: the block tips, the handle turns. With
+``track_object`` (the default whenever the provider is refreshed less often than the task's
+schedule) the wrapper attaches the reset keypoints and axes to the object's frame
+(``env.object_pose_matrix()``, the link the object axes are of) and moves them with it on the
+task's schedule: the object's *pose* comes from the simulator state, as the candidate object
+axes do in the paper; *where* on the object the keypoints are comes from the provider.
+
 **Observation.** The task's state observation followed by what the policy needs to pick
 controllers by their targets: the K keypoints relative to the TCP (K×3, metres, robot base
 frame, which is world-aligned here) and the three candidate object axes (3×3, rows x, y, z of
@@ -145,6 +153,8 @@ class TACWrapper(gym.Wrapper):
         hold_steps: control steps per policy step (>= 1).
         keypoint_refresh: None (the default schedule) or one of "reset", "policy_step",
             "control_step".
+        track_object: move reset-time keypoints with the object's pose (*Tracking* above);
+            None: whenever the provider is refreshed less often than the task's schedule.
         action_config: gains and caps of the ``pd_ee_delta_pose`` conversion
             (:data:`DEFAULT_ACTION_CONFIG`).
     """
@@ -158,6 +168,7 @@ class TACWrapper(gym.Wrapper):
         hold_steps: int = 2,
         keypoint_refresh: Optional[str] = None,
         action_config: EEActionConfig = DEFAULT_ACTION_CONFIG,
+        track_object: Optional[bool] = None,
     ):
         super().__init__(env)
         base = env.unwrapped
@@ -197,7 +208,15 @@ class TACWrapper(gym.Wrapper):
         self.provider = provider
         self.num_keypoints = num_kp
         self.keypoint_refresh = keypoint_refresh or coarsest_refresh(self.controllers.refresh, provider_refresh(provider))
-
+        finer = REFRESH_MODES.index(self.controllers.refresh) > REFRESH_MODES.index(self.keypoint_refresh)
+        can_track = callable(getattr(base, "object_pose_matrix", None))
+        if track_object and not can_track:
+            raise ValueError(f"track_object=True needs env.object_pose_matrix(); {type(base).__name__} has none")
+        #: schedule on which reset-time keypoints and axes follow the object's pose (None: off)
+        self.track_refresh = self.controllers.refresh if (track_object if track_object is not None else (finer and can_track)) else None
+        if self.track_refresh == "reset":
+            self.track_refresh = None
+        self._attached: Optional[tuple[torch.Tensor, torch.Tensor]] = None  # (keypoints, axes) in the object frame
         n = len(self.controllers)
         self._names = self.controllers.names + [NONE_NAME]
         if self.priority_levels == 1:
@@ -282,6 +301,34 @@ class TACWrapper(gym.Wrapper):
         base = self.base_env
         kp = self._frame.points(self._check_keypoints(self.provider(base, obs), self.provider))
         axes = self._frame.matrices(provider_object_axes(self.provider, base, obs))
+        self._set_targets(kp, axes, rows)
+        if self.track_refresh is not None:
+            T = self._object_pose()
+            R, t = T[:, :3, :3], T[:, :3, 3]
+            local_kp = (kp.to(torch.float32) - t.unsqueeze(1)) @ R  # R^T (p - t), per keypoint
+            local_axes = R.transpose(1, 2) @ axes.to(torch.float32)
+            if self._attached is None or rows is None:
+                self._attached = (local_kp, local_axes)
+            else:
+                self._attached[0][rows] = local_kp[rows]
+                self._attached[1][rows] = local_axes[rows]
+
+    def _object_pose(self) -> torch.Tensor:
+        """The object's pose (B, 4, 4) in the robot base frame."""
+        T = self.base_env.object_pose_matrix()
+        out = T.clone()
+        out[:, :3, 3] = self._frame.points(T[:, :3, 3])
+        out[:, :3, :3] = self._frame.matrices(T[:, :3, :3])
+        return out
+
+    def _track_targets(self) -> None:
+        """Move the reset-time keypoints and axes with the object (see *Tracking*)."""
+        T = self._object_pose()
+        R, t = T[:, :3, :3], T[:, :3, 3]
+        local_kp, local_axes = self._attached
+        self._set_targets(local_kp @ R.transpose(1, 2) + t.unsqueeze(1), R @ local_axes)
+
+    def _set_targets(self, kp: torch.Tensor, axes: torch.Tensor, rows=None) -> None:
         if self._targets is None:
             self._targets = Targets(kp.to(torch.float32), candidate_axes(axes.to(torch.float32)))
         elif rows is None:
@@ -411,6 +458,8 @@ class TACWrapper(gym.Wrapper):
                 break
             if self.keypoint_refresh == "control_step":
                 self._refresh_targets(obs)
+            elif self.track_refresh == "control_step":
+                self._track_targets()
             new_obs, new_reward, new_term, new_trunc, new_info = self._control_step(plan)
             live = ~done
             if live.all():
@@ -425,6 +474,8 @@ class TACWrapper(gym.Wrapper):
             done = terminated | truncated
         if self.keypoint_refresh != "reset":
             self._refresh_targets(obs)
+        elif self.track_refresh is not None:
+            self._track_targets()
         self._last_obs = obs
         info["tac_controllers"] = self.controller_names(idx)
         info["tac_action"] = torch.as_tensor(idx, device=self.device)

@@ -394,3 +394,35 @@ def test_descriptor_provider_by_name_and_manual_set_refuses_it():
         TACWrapper(_make(), "manual", keypoints="descriptor")
     with pytest.raises(ValueError, match=r"unknown keypoint provider 'sift'.*'ground_truth', 'descriptor'"):
         TACWrapper(_make(), keypoints="sift")
+
+
+def test_reset_only_keypoints_follow_the_object_when_tracking():
+    from mani_skill.utils.structs.pose import Pose
+
+    def once(env, obs):  # a plain callable: read at reset only
+        return env.semantic_keypoints()
+
+    env = TACWrapper(_make("TAC-BlockTumble-v1"), "keypoints+axes", keypoints=once, priority_levels=2)
+    assert env.keypoint_refresh == "reset" and env.track_refresh == "policy_step"
+    env.reset(seed=0)
+    u = env.unwrapped
+    to_base = 0.615 * torch.tensor([1.0, 0, 0])
+    # tip the block by 60 degrees about its y axis and lift it: the targets must come along
+    p0, q0 = u.block.pose.p.clone(), u.block.pose.q.clone()
+    c, s = np.cos(np.pi / 6), np.sin(np.pi / 6)
+    tilt = torch.tensor([[c, 0.0, s, 0.0]])
+    from mani_skill.utils.geometry.rotation_conversions import quaternion_multiply
+
+    u.block.set_pose(Pose.create_from_pq(p=p0 + torch.tensor([0.05, 0.0, 0.05]), q=quaternion_multiply(q0, tilt)))
+    env.step(env.controllers.indices(["force(x_obj)@kp7", "none"]))
+    torch.testing.assert_close(env.targets.keypoints, u.semantic_keypoints() + to_base, atol=5e-3, rtol=0)
+    torch.testing.assert_close(env.targets.axes[:, 3:], u.object_axes().transpose(1, 2), atol=1e-3, rtol=0)
+    env.close()
+    # tracking off: the targets stay where they were found
+    still = TACWrapper(_make("TAC-BlockTumble-v1"), "keypoints+axes", keypoints=once, priority_levels=2, track_object=False)
+    still.reset(seed=0)
+    before = still.targets.keypoints.clone()
+    still.unwrapped.block.set_pose(Pose.create_from_pq(p=p0 + torch.tensor([0.05, 0.0, 0.05]), q=q0))
+    still.step(still.controllers.indices(["force(x_obj)@kp7", "none"]))
+    torch.testing.assert_close(still.targets.keypoints, before)
+    still.close()

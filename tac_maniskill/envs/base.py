@@ -177,6 +177,11 @@ class TACBaseEnv(BaseEnv):
         """Object axes (num_envs, 3, 3): column i is the object's i-th axis in the world frame."""
         return self._link_matrix(self._axes_link)[:, :3, :3].clone()
 
+    def object_pose_matrix(self) -> torch.Tensor:
+        """(num_envs, 4, 4) world pose of the object's frame (the link the object axes are of:
+        the block, the button's box, the door's handle), from the simulator state."""
+        return self._link_matrix(self._axes_link).clone()
+
     # ------------------------------------------------------------------ episode
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
         with torch.device(self.device):
