@@ -19,6 +19,7 @@ from tac_maniskill.reinforce.reinforce import ReturnBaseline, log_prob, make_opt
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines"))
 import evaluate_keypoints  # noqa: E402
+import report_reinforce  # noqa: E402
 import train_keypoints_reinforce as T  # noqa: E402
 import train_ppo  # noqa: E402
 
@@ -165,6 +166,11 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     gt = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                          policy=single_keypoint_policy, variations=1))
     assert gt["source"] == "ground_truth" and len(gt["results"]) == 1
+    summary = report_reinforce.main(report_reinforce.Args(run_dir=tmp_path, out=tmp_path / "report"))
+    s = summary["TAC-BlockTumble-v1"]
+    assert s["seeds"] == 1 and s["final_eval"]["per_seed"][0]["finished"]
+    assert s["final_eval"]["mean"] == final["eval"]["success_rate"]
+    assert (tmp_path / "report" / "curves_TAC-BlockTumble-v1.png").stat().st_size > 1000
 
 
 def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():
