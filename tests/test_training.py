@@ -36,7 +36,7 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, total_steps=0))
 
 
-def test_finished_run_is_not_overwritten_and_evaluates(tmp_path):
+def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     out = train_ppo.main(small_args(tmp_path))
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and state["timesteps"] == 480
@@ -52,6 +52,15 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path):
         evaluate.main(evaluate.Args(env_id="TAC-DoorOpen-v1", checkpoint=out / "final.zip"))
     with pytest.raises(ValueError, match="trained with method 'ee_space'"):
         evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=out / "final.zip", method="tac_manual"))
+    # shipping copies the finished policy with its metadata; an unfinished run is refused
+    import ship
+
+    monkeypatch.setattr(ship, "assets_dir", lambda: tmp_path / "assets")
+    dest = ship.main(ship.Args(kind="policy", run=out, name="test"))
+    assert dest.name == "TAC-ButtonPress-v1_ee_space_test.zip" and dest.stat().st_size > 1000
+    assert json.loads(dest.with_suffix(".json").read_text())["env_id"] == "TAC-ButtonPress-v1"
+    with pytest.raises(ValueError, match="not a finished run"):
+        ship.main(ship.Args(kind="policy", run=tmp_path / "nothing"))
     summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results"))
     assert summary["TAC-ButtonPress-v1"]["ee_space"]["seeds"] == 1
     assert (tmp_path / "results" / "curves_TAC-ButtonPress-v1.png").stat().st_size > 1000
