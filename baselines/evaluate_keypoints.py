@@ -75,7 +75,8 @@ def main(args: Args) -> dict:
         if args.policy is None:
             raise ValueError(f"--source {args.source} needs --policy (the frozen single-keypoint policy)")
         policy_path = args.policy
-    targs = T.Args(env_id=args.env_id, policy=policy_path, handle_family=args.handle_family)
+    targs = T.Args(env_id=args.env_id, policy=policy_path, handle_family=args.handle_family,
+                   object_cells=bool(ck.get("object_cells", False)) if args.source == "learned" else False)
     T._validate(targs)
     policy, meta = T.load_frozen_policy(targs)
     name = meta["keypoints"].split(":", 1)[1]

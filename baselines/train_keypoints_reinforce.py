@@ -43,7 +43,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from evaluate import checkpoint_metadata  # noqa: E402
 
 from tac_maniskill.reinforce.keypoint_net import KeypointNet  # noqa: E402
-from tac_maniskill.reinforce.learned_provider import LearnedKeypoints, image_to_input  # noqa: E402
+from tac_maniskill.reinforce.learned_provider import LearnedKeypoints, image_to_input, masked_logits  # noqa: E402
 from tac_maniskill.reinforce.reinforce import (  # noqa: E402
     BASELINES,
     PAPER_EPISODES_PER_ITERATION,
@@ -71,6 +71,8 @@ class Args:
     lr_decay: float = PAPER_LR_DECAY
     baseline: str = "batch"
     """batch (leave-one-out mean of the iteration), ema, or none"""
+    object_cells: bool = False
+    """restrict ψθ's softmax to the cells holding object pixels (segmentation); off = the paper"""
     eval_every: int = 25
     """iterations between held-out evaluations (greedy keypoint, one episode per test variation)"""
     eval_variations: int = 15
@@ -83,7 +85,7 @@ class Args:
 
 
 def run_path(args: Args) -> Path:
-    name = args.env_id + (f"-{args.handle_family}" if args.handle_family else "")
+    name = args.env_id + (f"-{args.handle_family}" if args.handle_family else "") + ("-object_cells" if args.object_cells else "")
     return args.run_dir / name / f"seed{args.seed}"
 
 
@@ -133,7 +135,7 @@ def run_episode(env, policy, provider: LearnedKeypoints, seed: int) -> dict:
 
 def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int = 0, keep_samples: bool = False) -> dict:
     """Greedy-keypoint success on held-out test variations (one episode each)."""
-    provider = LearnedKeypoints(net, mode="greedy")
+    provider = LearnedKeypoints(net, mode="greedy", object_cells=args.object_cells)
     results, samples = [], []
     for v in variations:
         env = make_env(args, provider, split="test", variation=v)
@@ -197,7 +199,7 @@ def plot_keypoints(net: KeypointNet, samples, results, path: Path, title: str, n
     for i in range(n):
         s, r = samples[i], results[i]
         with torch.no_grad():
-            probs = net(image_to_input(s.rgb)).flatten(2).softmax(-1)[0, 0].reshape(32, 32)
+            probs = masked_logits(net(image_to_input(s.rgb)), s.allowed).softmax(-1)[0, 0].reshape(32, 32)
         cell = int(s.cells[0, 0])
         cy, cx = divmod(cell, 32)
         for row, img in ((0, s.rgb[0].numpy()), (1, None)):
@@ -259,7 +261,7 @@ def main(args: Args) -> Path:
     from torch.utils.tensorboard import SummaryWriter
 
     writer = SummaryWriter(str(out / "tb"))
-    provider = LearnedKeypoints(net, mode="sample", generator=gen)
+    provider = LearnedKeypoints(net, mode="sample", generator=gen, object_cells=args.object_cells)
     env = make_env(args, provider, split="train")
     if env.action_space != policy.action_space or env.observation_space.shape != policy.observation_space.shape:
         raise ValueError(f"policy {args.policy} acts in {policy.action_space} on observations {policy.observation_space.shape}; "
@@ -273,8 +275,9 @@ def main(args: Args) -> Path:
         returns = torch.tensor([e["return"] for e in episodes], dtype=torch.float32)
         rgb = torch.cat([e["sample"].rgb for e in episodes])
         cells = torch.cat([e["sample"].cells for e in episodes])
+        allowed = torch.cat([e["sample"].allowed for e in episodes]) if args.object_cells else None
         net.train()
-        loss = reinforce_loss(net(image_to_input(rgb)), cells, returns, baseline(returns))
+        loss = reinforce_loss(masked_logits(net(image_to_input(rgb)), allowed), cells, returns, baseline(returns))
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -305,6 +308,7 @@ def main(args: Args) -> Path:
     final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
     plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")
     torch.save({"net": net.state_dict(), "num_keypoints": 1, "env_id": args.env_id, "handle_family": args.handle_family,
+                "object_cells": args.object_cells,
                 "policy": str(args.policy), "iterations": state["iteration"]}, out / "final.pt")
     write_json(out / "final.json", {"env_id": args.env_id, "handle_family": args.handle_family, "seed": args.seed,
                                     "policy": str(args.policy), "iterations": state["iteration"], "wall_s": state["wall_s"],

@@ -187,3 +187,19 @@ def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():
     assert not bool(provider.last.on_object[0, 0]) and torch.isfinite(pts).all()
     assert (pts[0, 0] - u.block.pose.p[0]).norm() > 0.2  # far from the block, not its centroid
     env.close()
+
+
+def test_object_cells_restricts_every_choice_to_the_object_and_keeps_log_probs_finite():
+    from tac_maniskill.reinforce.learned_provider import masked_logits
+
+    env = gym.make("TAC-BlockTumble-v1", obs_mode="state", split="test", variation=0)
+    env.reset(seed=0)
+    provider = LearnedKeypoints(KeypointNet(), mode="sample", generator=torch.Generator().manual_seed(0), object_cells=True)
+    for _ in range(5):
+        provider(env.unwrapped)
+        assert bool(provider.last.on_object.all()) and bool(provider.last.allowed[0, provider.last.cells[0, 0]])
+    s = provider.last
+    logits = masked_logits(provider.net(torch.rand(1, 3, 128, 128)), s.allowed)
+    lp = log_prob(logits, s.cells)
+    assert torch.isfinite(lp).all() and lp.item() > -torch.log(torch.tensor(1024.0)).item()  # fewer cells than 1024
+    env.close()

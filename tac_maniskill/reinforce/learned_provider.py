@@ -26,7 +26,7 @@ from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet, superpixel_p
 
 MODES = ("sample", "greedy")
 
-__all__ = ["MODES", "KeypointSample", "LearnedKeypoints", "image_to_input", "world_points_image"]
+__all__ = ["MODES", "KeypointSample", "LearnedKeypoints", "image_to_input", "masked_logits", "object_cells_of", "world_points_image"]
 
 
 @dataclass
@@ -36,11 +36,28 @@ class KeypointSample:
     points: torch.Tensor  #: (B, K, 3) world, m
     on_object: torch.Tensor  #: (B, K) bool: the cell held object pixels
     mask: torch.Tensor  #: (B, 128, 128) bool object pixels
+    allowed: torch.Tensor | None = None  #: (B, 1024) bool cells the choice was restricted to (None: all)
 
 
 def image_to_input(rgb: torch.Tensor) -> torch.Tensor:
     """(B, H, W, 3) uint8 → (B, 3, H, W) float in [0, 1], ψθ's input."""
     return rgb.permute(0, 3, 1, 2).float() / 255.0
+
+
+def object_cells_of(object_pixels: torch.Tensor) -> torch.Tensor:
+    """(B, 128, 128) bool object pixels → (B, 1024) bool: the 4×4 cells holding at least one."""
+    b = object_pixels.shape[0]
+    return object_pixels.reshape(b, GRID, 4, GRID, 4).any(4).any(2).reshape(b, GRID * GRID)
+
+
+def masked_logits(logits: torch.Tensor, allowed: torch.Tensor | None) -> torch.Tensor:
+    """(B, K, 32, 32) logits flattened to (B, K, 1024), −inf outside ``allowed`` (B, 1024) cells
+    (an image with no allowed cell keeps all of them)."""
+    flat = logits.flatten(2)
+    if allowed is None:
+        return flat
+    allowed = allowed | ~allowed.any(-1, keepdim=True)
+    return flat.masked_fill(~allowed[:, None, :], float("-inf"))
 
 
 def world_points_image(depth: torch.Tensor, K: torch.Tensor, E: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -64,23 +81,28 @@ class LearnedKeypoints:
         mode: "sample" (from the softmax; training) or "greedy" (the most likely cell).
         camera: the env camera to render.
         generator: torch generator for the sampling (reproducible rollouts).
+        object_cells: restrict the softmax to cells that hold object pixels (segmentation), so
+            that every choice lands on the object; off (the paper's softmax over all 32×32
+            cells) by default.
     """
 
     refresh = "reset"
 
-    def __init__(self, net: KeypointNet, mode: str = "sample", camera: str = "base_camera", generator: torch.Generator | None = None):
+    def __init__(self, net: KeypointNet, mode: str = "sample", camera: str = "base_camera", generator: torch.Generator | None = None,
+                 object_cells: bool = False):
         if mode not in MODES:
             raise ValueError(f"mode={mode!r}: allowed {list(MODES)}")
         self.net = net
         self.mode = mode
         self.camera = camera
         self.generator = generator
+        self.object_cells = object_cells
         self.last: KeypointSample | None = None
 
     @torch.no_grad()
-    def choose(self, rgb: torch.Tensor) -> torch.Tensor:
-        """Cells (B, K) for (B, 128, 128, 3) uint8 images."""
-        logits = self.net(image_to_input(rgb)).flatten(2)  # (B, K, 1024)
+    def choose(self, rgb: torch.Tensor, allowed: torch.Tensor | None = None) -> torch.Tensor:
+        """Cells (B, K) for (B, 128, 128, 3) uint8 images (only ``allowed`` (B, 1024) cells if given)."""
+        logits = masked_logits(self.net(image_to_input(rgb)), allowed)  # (B, K, 1024)
         if self.mode == "greedy":
             return logits.argmax(-1)
         probs = logits.softmax(-1)
@@ -92,14 +114,15 @@ class LearnedKeypoints:
         rgb = cam["rgb"].cpu()
         if rgb.shape[1:3] != (GRID * 4, GRID * 4):
             raise ValueError(f"camera {self.camera!r} gives {tuple(rgb.shape[1:3])} images; ψθ needs 128×128")
-        cells = self.choose(rgb)
         points, valid = world_points_image(cam["depth"].cpu(), cam["K"].cpu(), cam["E"].cpu())
         mask = cam["mask"].cpu()
+        allowed = object_cells_of(valid & mask) if self.object_cells else None
+        cells = self.choose(rgb, allowed) if allowed is not None else self.choose(rgb)
         targets, ok = superpixel_points(points, valid & mask, cells)
         if not ok.all():
             anything, _ = superpixel_points(points, valid, cells)  # the cell's own surface, object or not
             targets = torch.where(ok[..., None], targets, anything)
-        self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask)
+        self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask, allowed=allowed)
         return targets.to(env.device)
 
     def __repr__(self) -> str:

@@ -29,7 +29,8 @@ __all__ = ["BASELINES", "reinforce_loss", "ReturnBaseline", "make_optimizer", "l
 
 
 def log_prob(logits: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
-    """Σ_k log πθ(c_k | image): (B, K, 32, 32) logits, (B, K) cells → (B,)."""
+    """Σ_k log πθ(c_k | image): (B, K, 32, 32) or flat (B, K, 1024) logits (−inf for cells
+    the choice was restricted from), (B, K) cells → (B,)."""
     return torch.log_softmax(logits.flatten(2), dim=-1).gather(-1, cells[..., None]).squeeze(-1).sum(-1)
 
 
