@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import sys
 import time
 from dataclasses import dataclass
@@ -54,7 +53,7 @@ from tac_maniskill.reinforce.reinforce import (  # noqa: E402
     make_optimizer,
     reinforce_loss,
 )
-from tac_maniskill.training import ENV_IDS, make_policy_env, run_policy_episode  # noqa: E402
+from tac_maniskill.training import ENV_IDS, make_policy_env, prepare_run_dir, run_policy_episode, write_json  # noqa: E402
 
 
 @dataclass
@@ -160,12 +159,6 @@ def save_checkpoint(path: Path, net, opt, sched, baseline: ReturnBaseline, gen: 
     tmp.replace(path)
 
 
-def write_json(path: Path, data) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    tmp.replace(path)
-
-
 def plot_curve(state: dict, path: Path, title: str) -> None:
     import matplotlib
 
@@ -221,14 +214,8 @@ def plot_keypoints(net: KeypointNet, samples, results, path: Path, title: str, n
 def main(args: Args) -> Path:
     _validate(args)
     torch.set_num_threads(args.threads)
-    out = run_path(args)
+    out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path = out / "state.json"
-    if state_path.exists() and not (args.resume or args.force):
-        status = "finished" if json.loads(state_path.read_text()).get("finished") else "unfinished"
-        raise FileExistsError(f"{out} already holds a {status} run; pass --resume to continue it or --force to start over")
-    if args.force and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
     policy, meta = load_frozen_policy(args)
 
     torch.manual_seed(args.seed)

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,7 +27,17 @@ from typing import Literal, Optional
 import tyro
 from tqdm import tqdm
 
-from tac_maniskill.training import HOLD_STEPS, PAPER_PPO, check_env_id, check_method, env_factory, evaluate_policy, method_label
+from tac_maniskill.training import (
+    HOLD_STEPS,
+    PAPER_PPO,
+    check_env_id,
+    check_method,
+    env_factory,
+    evaluate_policy,
+    method_label,
+    prepare_run_dir,
+    write_json,
+)
 
 #: Policy-step budget per task shared by all methods (see README).
 DEFAULT_BUDGET = {"TAC-ButtonPress-v1": 60_000, "TAC-BlockTumble-v1": 120_000, "TAC-DoorOpen-v1": 300_000}
@@ -133,22 +142,10 @@ def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
     return res
 
 
-def write_json(path: Path, data) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    tmp.replace(path)
-
-
 def main(args: Args) -> Path:
     total = _validate(args)
-    out = run_path(args)
+    out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path = out / "state.json"
-    if state_path.exists() and not (args.resume or args.force):
-        status = "finished" if json.loads(state_path.read_text()).get("finished") else "unfinished"
-        raise FileExistsError(f"{out} already holds a {status} run; pass --resume to continue it or --force to start over")
-    if args.force and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv

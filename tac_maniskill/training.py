@@ -184,6 +184,35 @@ def env_factory(**kwargs) -> Callable[[], gym.Env]:
     return thunk
 
 
+def prepare_run_dir(out, resume: bool, force: bool):
+    """Make a run directory ready: refuse one that already holds a run (finished or not, by its
+    ``state.json``) unless ``resume`` (continue it) or ``force`` (delete and start over)."""
+    import json
+    import shutil
+    from pathlib import Path
+
+    out = Path(out)
+    state_path = out / "state.json"
+    if state_path.exists() and not (resume or force):
+        status = "finished" if json.loads(state_path.read_text()).get("finished") else "unfinished"
+        raise FileExistsError(f"{out} already holds a {status} run; pass --resume to continue it or --force to start over")
+    if force and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def write_json(path, data) -> None:
+    """Write JSON atomically (a temporary file, then a rename): a kill never leaves half a file."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    tmp.replace(path)
+
+
 def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = True, on_step: Callable[[], None] | None = None) -> dict:
     """One episode of an SB3 ``model`` in a :func:`make_policy_env` env: ``{"return", "success",
     "steps"}`` (policy steps; success if the task succeeded at any step). ``on_step`` is called
