@@ -31,6 +31,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import scripted_tac  # noqa: E402
+from evaluate import checkpoint_metadata  # noqa: E402
 
 import tac_maniskill  # noqa: F401,E402
 from tac_maniskill import assets  # noqa: E402
@@ -138,9 +139,6 @@ def main(args: Args) -> dict:
         results = []
         if policy is not None:
             from stable_baselines3 import PPO
-
-            sys.path.insert(0, str(Path(__file__).resolve().parent))
-            from evaluate import checkpoint_metadata
 
             meta = checkpoint_metadata(policy)
             if meta["env_id"] != env_id or meta["method"] != METHOD:

@@ -80,12 +80,13 @@ def main(args: Args) -> dict:
     T._validate(targs)
     policy, meta = T.load_frozen_policy(targs)
     name = meta["keypoints"].split(":", 1)[1]
+    if args.source == "learned":
+        net = KeypointNet(num_keypoints=1)
+        net.load_state_dict(ck["net"])
+        net.eval()
     results = []
     for v in tqdm(range(args.variations), desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
         if args.source == "learned":
-            net = KeypointNet(num_keypoints=1)
-            net.load_state_dict(ck["net"])
-            net.eval()
             res = T.evaluate_greedy(targs, net, policy, [v], seed=args.seed)["results"][0]
         else:
             provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
