@@ -58,6 +58,8 @@ class Args:
     groups: tuple[str, ...] = DEFAULT_GROUPS
     seeds: int = 2  #: resets per test variation
     variations: int = 15
+    split: str = "test"  #: test (held out) | train: a validation set for choices such as the reference image
+    first_variation: int = 0  #: variations first_variation .. first_variation + variations - 1 of the split
     checkpoint_dir: Path | None = None  #: default assets/descriptors
     reference_root: Path | None = None  #: default assets (reference in <root>/<family>/)
     topk: int = 1
@@ -108,8 +110,8 @@ def bench_group(label: str, args: Args):
     ref_axes = torch.as_tensor(provider.reference.object_axes, dtype=torch.float32) if provider.reference.object_axes is not None else None
     colour_basis = descriptor_colour_basis(provider.reference_descriptor_image, _reference_object_mask(provider))
     bar = tqdm(total=args.variations * args.seeds, desc=label, unit="img", leave=False)
-    for v in range(args.variations):
-        env = gym.make(env_id, obs_mode="rgb+depth+segmentation", split="test", variation=v, **kwargs)
+    for v in range(args.first_variation, args.first_variation + args.variations):
+        env = gym.make(env_id, obs_mode="rgb+depth+segmentation", split=args.split, variation=v, **kwargs)
         u = env.unwrapped
         for s in range(args.seeds):
             obs, _ = env.reset(seed=10_000 + 97 * v + s)

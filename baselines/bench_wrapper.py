@@ -12,7 +12,9 @@ same seed is run three ways, interleaved so that machine noise hits all alike:
   difference is the wrapper alone.
 
 Reported per task: median over rounds of milliseconds per control step, ``ratio`` =
-wrapper / direct (the goal is <= 1.10) and ``ratio_replay`` = wrapper / replay, plus the
+wrapper / direct (the goal is <= 1.10), ``ratio_replay`` = wrapper / replay (the wrapper's
+own cost) and ``ratio_motion`` = replay / direct (what the arm's motion and contacts cost the
+simulator; ``ratio`` = ``ratio_replay`` × ``ratio_motion``), plus the
 same two ratios of the fastest round of each (``*_min``), which are less sensitive to other
 processes competing for the CPU.
 
@@ -141,6 +143,7 @@ def main(args: Args) -> dict:
             "direct_ms": round(d_ms, 3),
             "replay_ms": round(r_ms, 3),
             "ratio_replay": round(w_ms / r_ms, 3),
+            "ratio_motion": round(r_ms / d_ms, 3),
             "ratio_min": round(min(t["wrapper"]) / min(t["direct"]), 3),
             "ratio_replay_min": round(min(t["wrapper"]) / min(t["replay"]), 3),
         }
@@ -154,12 +157,12 @@ def main(args: Args) -> dict:
         "machine": platform.processor() or platform.machine(),
         "load_average_1min": round(os.getloadavg()[0], 2),
     }
-    print(f"{'env id':22s} {'wrapper ms':>10s} {'direct ms':>10s} {'replay ms':>10s} {'ratio':>7s} {'vs replay':>9s} {'ratio min':>9s} {'replay min':>10s}")
+    print(f"{'env id':22s} {'wrapper ms':>10s} {'direct ms':>10s} {'replay ms':>10s} {'ratio':>7s} {'vs replay':>9s} {'motion':>7s} {'ratio min':>9s} {'replay min':>10s}")
     for env_id in args.env_ids:
         r = result[env_id]
         print(
             f"{env_id:22s} {r['wrapper_ms']:10.3f} {r['direct_ms']:10.3f} {r['replay_ms']:10.3f} {r['ratio']:7.3f} "
-            f"{r['ratio_replay']:9.3f} {r['ratio_min']:9.3f} {r['ratio_replay_min']:10.3f}"
+            f"{r['ratio_replay']:9.3f} {r['ratio_motion']:7.3f} {r['ratio_min']:9.3f} {r['ratio_replay_min']:10.3f}"
         )
     print(f"(load average {result['config']['load_average_1min']} on {os.cpu_count()} CPUs)")
     args.out.parent.mkdir(parents=True, exist_ok=True)

@@ -79,6 +79,10 @@ class Args:
     hold_steps: int = 2
     max_episode_steps: Optional[int] = None
     """control-step limit (default: the paper's episode, EPISODE_POLICY_STEPS × hold_steps)"""
+    max_levels: Optional[int] = None
+    """compose at most this many controllers per policy step (default: the script's own levels);
+    a longer plan is sent in chunks of this size on successive policy steps, round robin — what a
+    policy with fewer priority levels would have to do"""
 
 
 class _View:
@@ -234,11 +238,19 @@ def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
         kwargs["render_mode"] = "rgb_array"
         kwargs["human_render_camera_configs"] = dict(width=args.video_size, height=args.video_size)
     env = gym.make(args.env_id, **kwargs)
-    return TACWrapper(env, "keypoints+axes", "ground_truth", priority_levels=SCRIPTS[TASK_OF_ENV[args.env_id]].levels, hold_steps=args.hold_steps)
+    levels = args.max_levels or SCRIPTS[TASK_OF_ENV[args.env_id]].levels
+    return TACWrapper(env, "keypoints+axes", "ground_truth", priority_levels=levels, hold_steps=args.hold_steps)
+
+
+def chunk_plan(names: tuple[str, ...], levels: int, step: int) -> tuple[str, ...]:
+    """The ``step``-th chunk (round robin) of a plan cut into pieces of at most ``levels``."""
+    chunks = [names[i:i + levels] for i in range(0, len(names), levels)] or [()]
+    return chunks[step % len(chunks)]
 
 
 def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path] = None) -> dict:
-    """One closed-loop episode; returns success, policy and control steps, last phase."""
+    """One closed-loop episode; returns success, policy and control steps, last phase. The
+    script's plan is cut to the wrapper's priority levels (:func:`chunk_plan`)."""
     _, info = env.reset(seed=seed)
     script.reset()
     frames = []
@@ -246,8 +258,9 @@ def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path
     while True:
         if video is not None:
             frames.append(_frame(env))
-        names = script.act(_View(env, info))
-        names = tuple(names) + ("none",) * (script.levels - len(names))
+        levels = env.priority_levels
+        names = chunk_plan(tuple(script.act(_View(env, info))), levels, steps)
+        names = names + ("none",) * (levels - len(names))
         _, _, terminated, truncated, info = env.step(env.controllers.indices(names))
         steps += 1
         success = bool(info["success"].reshape(-1)[0])
@@ -276,6 +289,8 @@ def _frame(env) -> np.ndarray:
 def main(args: Args) -> dict:
     if args.env_id not in TASK_OF_ENV:
         raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
+    if args.max_levels is not None and args.max_levels < 1:
+        raise ValueError(f"--max-levels {args.max_levels}: allowed None or an integer >= 1")
     task = TASK_OF_ENV[args.env_id]
     probe = make_env(args, 0, render=False)
     n_var = len(probe.unwrapped.specs)
@@ -300,7 +315,7 @@ def main(args: Args) -> dict:
         "handle_family": args.handle_family,
         "controllers": "keypoints+axes",
         "keypoints": "ground_truth",
-        "priority_levels": script.levels,
+        "priority_levels": args.max_levels or script.levels,
         "hold_steps": args.hold_steps,
         "success_rate": solved / len(results) if results else 0.0,
         "solved": solved,

@@ -27,9 +27,11 @@ EPISODE_POLICY_STEPS = {"TAC-ButtonPress-v1": 120, "TAC-BlockTumble-v1": 120, "T
 HOLD_STEPS = 2  #: control steps per policy step (policy 10 Hz, control 20 Hz)
 #: Priority levels L a TAC policy composes per step. The block needs two: a deep block tips only
 #: when the finger rises while it pushes (``force(x_obj)`` with ``force(z_obj)`` in its null
-#: space, see baselines/scripted_tac.py); the button and the door train with one (the door's
-#: scripted solver uses four, a policy can sequence single controllers instead).
-PRIORITY_LEVELS = {"TAC-ButtonPress-v1": 1, "TAC-BlockTumble-v1": 2, "TAC-DoorOpen-v1": 1}
+#: space, see baselines/scripted_tac.py). The door's scripted solver composes up to four; cut to
+#: chunks of two it solved 6/6 training doors in 86–139 of the 240 policy steps, cut to one 5/6
+#: in 198–240 (the pull must keep the lever turned down), so the door trains with two. The
+#: button trains with one.
+PRIORITY_LEVELS = {"TAC-ButtonPress-v1": 1, "TAC-BlockTumble-v1": 2, "TAC-DoorOpen-v1": 2}
 #: Training envs draw a new variation every this many resets (a rebuild costs ~0.1–0.6 s, most
 #: of it ManiSkill's gc.collect, which dominates when a good policy finishes episodes quickly);
 #: every reset still draws a new pose. Evaluation fixes the variation.

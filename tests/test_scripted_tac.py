@@ -2,9 +2,9 @@
 
 Two variations per task. For the door, variation 0 loses its grip while pulling and re-takes
 the lever (exercising the whole phase machine) and variation 1 opens in one go. For the block,
-the script only tumbles blocks whose near face the TCP can get behind and whose proportions
-let a push at the top edge tip them (5 of the 15 test variations, see the solver's report):
-9 and 12 are two of those.
+2 is deeper than tall (it slides unless the finger rises while it pushes) and 9 is not. The
+door also opens with its four-controller plan sent two at a time (``--max-levels 2``), the
+level count its PPO policies train with.
 """
 
 import json
@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "baselines"))
-from scripted_tac import Args, main  # noqa: E402
+from scripted_tac import Args, chunk_plan, main  # noqa: E402
 
 CASES = {
     "TAC-ButtonPress-v1": [0, 1],
@@ -41,3 +41,21 @@ def test_video_is_written(tmp_path):
     video = tmp_path / "videos" / "TAC-ButtonPress-v1_test_10.mp4"
     assert video.exists() and video.stat().st_size > 1000
     assert result["results"][0]["video"] == str(video)
+
+
+def test_chunk_plan_round_robin():
+    plan = ("a", "b", "c", "d", "e")
+    assert [chunk_plan(plan, 2, k) for k in range(4)] == [("a", "b"), ("c", "d"), ("e",), ("a", "b")]
+    assert chunk_plan(plan, 5, 3) == plan
+    assert chunk_plan((), 2, 1) == ()
+
+
+def test_door_opens_with_two_levels(tmp_path):
+    result = main(Args(env_id="TAC-DoorOpen-v1", split="test", out=tmp_path / "r.json", variations=[1], max_levels=2))
+    assert result["priority_levels"] == 2
+    assert result["success_rate"] == 1.0, result["results"]
+
+
+def test_bad_max_levels(tmp_path):
+    with pytest.raises(ValueError, match="--max-levels 0"):
+        main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "r.json", max_levels=0))
