@@ -36,6 +36,7 @@ from tac_maniskill.training import (
     evaluate_policy,
     method_label,
     prepare_run_dir,
+    rollout_n_steps,
     write_json,
 )
 
@@ -63,6 +64,13 @@ class Args:
     priority_levels: Optional[int] = None
     """TAC methods: controllers composed per step; default the task's (training.PRIORITY_LEVELS)"""
     ent_coef: Optional[float] = None
+    rollout_envs: int = 0
+    """0 (default): each env process collects n_steps per PPO update (an update every
+    n_steps x num_envs samples); k >= 1: an update sees n_steps x k samples however many env
+    processes run, as with the paper's ~20 parallel envs (--rollout-envs 20): each process
+    collects n_steps x k / num_envs steps. On the block (10 descriptor keypoints, 60k steps,
+    2 processes) --rollout-envs 20 ended at 0.0 held-out success (0.07-0.4 on the way), the
+    default at 0.2 (0-0.4): no gain, so the default keeps the more frequent updates."""
     resume: bool = False
     force: bool = False
     device: str = "cpu"
@@ -84,6 +92,8 @@ def _validate(args: Args) -> int:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
         raise ValueError(f"num_envs={args.num_envs} must be >= 1")
+    if args.rollout_envs < 0:
+        raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
     if args.checkpoint_every <= 0 or args.eval_every <= 0:
         raise ValueError("checkpoint_every and eval_every must be positive")
     return total
@@ -156,7 +166,8 @@ def main(args: Args) -> Path:
     fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
     venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
     venv.seed(args.seed)
-    batch = hp.n_steps * args.num_envs
+    n_steps = rollout_n_steps(hp.n_steps, args.rollout_envs, args.num_envs)
+    batch = n_steps * args.num_envs
     ckpt = out / "checkpoints" / "latest.zip"
     if args.resume and ckpt.exists():
         state = json.loads(state_path.read_text())
@@ -170,7 +181,7 @@ def main(args: Args) -> Path:
                  "timesteps": 0, "evals": [], "finished": False, "start_time": time.time()}
         write_json(out / "config.json", state["config"])
         model = PPO(
-            "MlpPolicy", venv, n_steps=hp.n_steps, batch_size=max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
+            "MlpPolicy", venv, n_steps=n_steps, batch_size=max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
             gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
             vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=hp.learning_rate, seed=args.seed,
             tensorboard_log=str(out / "tb"), device=args.device, verbose=0,

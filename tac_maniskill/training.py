@@ -89,6 +89,19 @@ class PPOSettings:
     clip_range: float = 0.2
 
 
+#: The paper ran ~20 environments in parallel: one PPO update saw n_steps x 20 samples.
+PAPER_ROLLOUT_ENVS = 20
+
+
+def rollout_n_steps(n_steps: int, rollout_envs: int, num_envs: int) -> int:
+    """Steps each of ``num_envs`` env processes collects per PPO update so that an update sees
+    ``n_steps * rollout_envs`` samples, as with ``rollout_envs`` parallel envs of ``n_steps``
+    each (``rollout_envs`` 0: ``n_steps`` per process)."""
+    if n_steps < 1 or num_envs < 1 or rollout_envs < 0:
+        raise ValueError(f"n_steps={n_steps}, num_envs={num_envs} must be >= 1 and rollout_envs={rollout_envs} >= 0")
+    return n_steps if rollout_envs == 0 else max(1, round(n_steps * rollout_envs / num_envs))
+
+
 PAPER_PPO = {
     "TAC-ButtonPress-v1": PPOSettings(),
     "TAC-BlockTumble-v1": PPOSettings(vf_coef=0.1),

@@ -18,6 +18,7 @@ sys.path.insert(0, str(ROOT / "baselines"))
 import evaluate  # noqa: E402
 import report  # noqa: E402
 import train_ppo  # noqa: E402
+from tac_maniskill.training import rollout_n_steps  # noqa: E402
 
 
 def small_args(tmp_path: Path, **kw) -> train_ppo.Args:
@@ -34,6 +35,19 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, env_id="TAC-Juggle-v1"))
     with pytest.raises(ValueError, match="total_steps=0 must be positive"):
         train_ppo.main(small_args(tmp_path, total_steps=0))
+    with pytest.raises(ValueError, match="rollout_envs=-1"):
+        train_ppo.main(small_args(tmp_path, rollout_envs=-1))
+
+
+def test_rollout_matches_the_papers_parallel_envs(tmp_path):
+    assert rollout_n_steps(120, 20, 2) == 1200 and rollout_n_steps(240, 20, 4) == 1200
+    assert rollout_n_steps(120, 0, 2) == 120
+    # a real run: 4 "paper envs" of 120 steps on one process -> one update of 480 samples
+    out = train_ppo.main(small_args(tmp_path, rollout_envs=4))
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "final.zip", device="cpu")
+    assert model.n_steps == 480 and model.batch_size == 480 // 30
 
 
 def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
