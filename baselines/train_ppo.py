@@ -74,6 +74,9 @@ class Args:
     resume: bool = False
     force: bool = False
     device: str = "cpu"
+    torch_threads: int = 1
+    """intra-op threads of the learner process (the MLP is tiny; more threads only spin
+    against the env processes for the cores)"""
 
 
 def run_path(args: Args) -> Path:
@@ -92,6 +95,8 @@ def _validate(args: Args) -> int:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
         raise ValueError(f"num_envs={args.num_envs} must be >= 1")
+    if args.torch_threads < 1:
+        raise ValueError(f"torch_threads={args.torch_threads} must be >= 1")
     if args.rollout_envs < 0:
         raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
     if args.checkpoint_every <= 0 or args.eval_every <= 0:
@@ -153,6 +158,18 @@ def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
 
 
 def main(args: Args) -> Path:
+    """Train (or resume) one run; returns its directory."""
+    import torch
+
+    prev = torch.get_num_threads()
+    torch.set_num_threads(args.torch_threads)
+    try:
+        return _train(args)
+    finally:
+        torch.set_num_threads(prev)
+
+
+def _train(args: Args) -> Path:
     total = _validate(args)
     out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path = out / "state.json"
