@@ -59,8 +59,12 @@ EPS = 1e-6
 Scalar = Union[float, torch.Tensor]
 
 
-def _batch_scalar(value: Scalar, like: torch.Tensor) -> torch.Tensor:
-    """``value`` (float, (), (B,) or (B, 1)) as a (B, 1) tensor with ``like``'s dtype/device."""
+def _batch_scalar(value: Scalar, like: torch.Tensor) -> Union[float, torch.Tensor]:
+    """``value`` (float, (), (B,) or (B, 1)) as something that broadcasts against (B, k)
+    tensors like ``like``: a Python number is returned as it is (no tensor to build on the
+    hot path), a tensor as (B, 1) with ``like``'s dtype/device."""
+    if isinstance(value, (int, float)):
+        return float(value)
     t = torch.as_tensor(value, dtype=like.dtype, device=like.device)
     if t.dim() == 0:
         return t.expand(like.shape[0], 1)
