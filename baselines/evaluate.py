@@ -35,6 +35,9 @@ class Args:
     handle_family: Optional[str] = None
     seed: int = 0
     video: Optional[Path] = None
+    deterministic: bool = True
+    """the policy's most likely action (default) or, with --no-deterministic, actions sampled
+    from it as in training"""
 
 
 def checkpoint_metadata(checkpoint: Path) -> dict:
@@ -64,11 +67,17 @@ def main(args: Args) -> dict:
     from stable_baselines3 import PPO
 
     model = PPO.load(args.checkpoint, device="cpu")
+    if not args.deterministic:
+        import torch
+
+        torch.manual_seed(args.seed)  # sampled actions: the same seed gives the same episodes
     res = evaluate_policy(model, args.env_id, method, range(args.variations), args.episodes_per_variation, seed=args.seed,
-                          keypoints=keypoints, priority_levels=meta.get("priority_levels"), handle_family=args.handle_family, video_path=args.video, progress=True)
+                          deterministic=args.deterministic, keypoints=keypoints, priority_levels=meta.get("priority_levels"),
+                          handle_family=args.handle_family, video_path=args.video, progress=True)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
-           "handle_family": args.handle_family, "keypoints": keypoints, **res}
-    print(f"{args.env_id} {method}: success {res['success_rate']:.3f} over {len(res['results'])} episodes")
+           "handle_family": args.handle_family, "keypoints": keypoints, "deterministic": args.deterministic, **res}
+    print(f"{args.env_id} {method} ({'deterministic' if args.deterministic else 'sampled'} actions): "
+          f"success {res['success_rate']:.3f} over {len(res['results'])} episodes")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=2) + "\n")

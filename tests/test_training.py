@@ -62,6 +62,13 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     # evaluation: right task works, another task or method is refused
     res = evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=out / "final.zip", episodes_per_variation=1, variations=2))
     assert res["method"] == "ee_space" and len(res["results"]) == 2 and 0.0 <= res["success_rate"] <= 1.0
+    assert res["deterministic"] is True
+    sampled = [evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=out / "final.zip", episodes_per_variation=1,
+                                           variations=1, deterministic=False, seed=3)) for _ in range(2)]
+    assert sampled[0]["deterministic"] is False and sampled[0]["results"] == sampled[1]["results"]
+    greedy = evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=out / "final.zip", episodes_per_variation=1,
+                                         variations=1, seed=3))
+    assert sampled[0]["results"][0]["return"] != greedy["results"][0]["return"]  # same episode seed, sampled actions
     with pytest.raises(ValueError, match="trained on TAC-ButtonPress-v1"):
         evaluate.main(evaluate.Args(env_id="TAC-DoorOpen-v1", checkpoint=out / "final.zip"))
     with pytest.raises(ValueError, match="trained with method 'ee_space'"):
