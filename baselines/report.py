@@ -34,12 +34,18 @@ PAPER = {
 class Args:
     run_dir: Path = Path("runs")
     out: Path = Path("results")
+    sampled_dir: Path | None = Path("results/ppo/sampled")
+    """``<env id>/<label>/seed<k>.json`` from ``evaluate.py --no-deterministic`` on a run's
+    final.zip: its sampled-action success, for runs whose own evaluations predate
+    ``--eval-sampled``"""
 
 
-def load_runs(run_dir: Path, out: Path | None = None) -> dict:
+def load_runs(run_dir: Path, out: Path | None = None, sampled_dir: Path | None = None) -> dict:
     """Finished runs' evaluation histories by env id and method; with ``out``, each is also
     copied to ``<out>/runs/<env id>/<method>/seed<k>.json`` so the results can be committed
-    without the run folders (checkpoints, TensorBoard logs)."""
+    without the run folders (checkpoints, TensorBoard logs). A run whose last evaluation has no
+    ``success_rate_sampled`` takes it from ``sampled_dir`` when an evaluation of its final
+    policy with sampled actions is there (the entry then says ``"sampled_from"``)."""
     runs: dict = {}
     for path in sorted(run_dir.glob("*/*/seed*/eval.json")):
         env_id, method, seed = path.parts[-4], path.parts[-3], path.parts[-2]
@@ -51,6 +57,11 @@ def load_runs(run_dir: Path, out: Path | None = None) -> dict:
         except ValueError:
             continue
         if env_id in ENV_IDS and evals and finished:
+            extra = sampled_dir / env_id / method / f"{seed}.json" if sampled_dir is not None else None
+            if "success_rate_sampled" not in evals[-1] and extra is not None and extra.exists():
+                res = json.loads(extra.read_text())
+                if res.get("deterministic") is False:
+                    evals[-1] = {**evals[-1], "success_rate_sampled": res["success_rate"], "sampled_from": str(extra)}
             runs.setdefault(env_id, {}).setdefault(method, []).append(evals)
             if out is not None:
                 dest = out / "runs" / env_id / method / f"{seed}.json"
@@ -60,21 +71,29 @@ def load_runs(run_dir: Path, out: Path | None = None) -> dict:
 
 
 def summarise(runs: dict) -> dict:
+    """Final success per env id and method: ``mean``/``std``/``seeds`` with the policy's most
+    likely actions and, over the runs whose last evaluation has it, ``sampled`` (mean, std,
+    seeds) with actions sampled from the policy."""
     out: dict = {}
     for env_id, methods in runs.items():
         for method, seeds in methods.items():
             finals = [s[-1]["success_rate"] for s in seeds]
-            out.setdefault(env_id, {})[method] = {
+            entry = {
                 "mean": round(float(np.mean(finals)), 4),
                 "std": round(float(np.std(finals)), 4),
                 "seeds": len(finals),
                 "env_steps": int(min(s[-1]["env_steps"] for s in seeds)),
             }
+            sampled = [s[-1]["success_rate_sampled"] for s in seeds if "success_rate_sampled" in s[-1]]
+            if sampled:
+                entry["sampled"] = {"mean": round(float(np.mean(sampled)), 4), "std": round(float(np.std(sampled)), 4), "seeds": len(sampled)}
+            out.setdefault(env_id, {})[method] = entry
     return out
 
 
 def table(summary: dict) -> str:
-    lines = ["| task | method | ours: success mean (std) | seeds | env steps | paper |", "|---|---|---|---|---|---|"]
+    lines = ["| task | method | ours: success mean (std) | seeds | sampled actions: mean (std), seeds | env steps | paper |",
+             "|---|---|---|---|---|---|---|"]
     for env_id in ENV_IDS:
         variants = sorted((m for m in summary.get(env_id, {}) if m not in METHODS), key=lambda m: (METHODS.index(parse_method_label(m)[0]), m))
         for method in list(METHODS) + variants:
@@ -82,7 +101,9 @@ def table(summary: dict) -> str:
             paper = PAPER[env_id].get(method)
             paper_s = f"{paper[0]} ({paper[1]})" if paper else "–"
             ours = f"{s['mean']:.3f} ({s['std']:.3f})" if s else "not run"
-            lines.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {s['env_steps'] if s else '–'} | {paper_s} |")
+            sm = s.get("sampled") if s else None
+            sampled = f"{sm['mean']:.3f} ({sm['std']:.3f}), {sm['seeds']}" if sm else "–"
+            lines.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {sampled} | {s['env_steps'] if s else '–'} | {paper_s} |")
     return "\n".join(lines) + "\n"
 
 
@@ -115,7 +136,7 @@ def plot_curves(runs: dict, out: Path) -> list[Path]:
 
 
 def main(args: Args) -> dict:
-    runs = load_runs(args.run_dir, args.out)
+    runs = load_runs(args.run_dir, args.out, args.sampled_dir)
     if not runs:
         raise FileNotFoundError(f"no finished runs with eval.json under {args.run_dir}")
     args.out.mkdir(parents=True, exist_ok=True)

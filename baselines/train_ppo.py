@@ -56,6 +56,10 @@ class Args:
     checkpoint_every: int = 5_000
     eval_every: int = 20_000
     eval_variations: int = 15
+    eval_sampled: bool = True
+    """also evaluate with actions sampled from the policy (as in training), not only its most
+    likely ones: a memoryless deterministic policy that must alternate two controllers in an
+    unchanging state (the door's orient phase) repeats one of them forever"""
     keypoints: str = "descriptor"
     """keypoint provider for tac_keypoints / tac_keypoints_axes: descriptor (the paper),
     ground_truth, or ground_truth:<name>[,<name>...] (a subset of the semantic points, e.g.
@@ -146,11 +150,23 @@ def save_checkpoint(model, out: Path, state: dict) -> None:
 
 
 def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
-    res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), keypoints=args.keypoints, seed=args.seed,
-                          priority_levels=args.priority_levels)
-    entry = {"env_steps": int(model.num_timesteps), "success_rate": res["success_rate"], "wall_s": round(time.time() - state["start_time"], 1)}
-    state.setdefault("evals", []).append(entry)
+    """Held-out success with the policy's most likely actions (``success_rate``) and, with
+    ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded)."""
+    kw = dict(keypoints=args.keypoints, seed=args.seed, priority_levels=args.priority_levels)
+    res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), **kw)
+    entry = {"env_steps": int(model.num_timesteps), "success_rate": res["success_rate"]}
     logger.record("eval/success_rate", res["success_rate"])
+    if args.eval_sampled:
+        import torch
+
+        rng = torch.get_rng_state()
+        torch.manual_seed(args.seed + int(model.num_timesteps))
+        sampled = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), deterministic=False, **kw)
+        torch.set_rng_state(rng)  # training's own sampling stream is left as it was
+        entry["success_rate_sampled"] = sampled["success_rate"]
+        logger.record("eval/success_rate_sampled", sampled["success_rate"])
+    entry["wall_s"] = round(time.time() - state["start_time"], 1)
+    state.setdefault("evals", []).append(entry)
     logger.dump(model.num_timesteps)
     write_json(out / "eval.json", state["evals"])
     write_json(out / "state.json", state)

@@ -54,7 +54,8 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     out = train_ppo.main(small_args(tmp_path))
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and state["timesteps"] == 480
-    assert json.loads((out / "eval.json").read_text())[-1]["env_steps"] == 480
+    last = json.loads((out / "eval.json").read_text())[-1]
+    assert last["env_steps"] == 480 and 0.0 <= last["success_rate_sampled"] <= 1.0  # --eval-sampled is on by default
     with pytest.raises(FileExistsError, match="finished run"):
         train_ppo.main(small_args(tmp_path))
     # --resume on a finished run is a no-op; --force starts over
@@ -84,6 +85,16 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
         ship.main(ship.Args(kind="policy", run=tmp_path / "nothing"))
     summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results"))
     assert summary["TAC-ButtonPress-v1"]["ee_space"]["seeds"] == 1
+    assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"] == {"mean": last["success_rate_sampled"], "std": 0.0, "seeds": 1}
+    assert "| TAC-ButtonPress-v1 | ee_space |" in (tmp_path / "results" / "table.md").read_text()
+    # a run evaluated before --eval-sampled takes its sampled success from evaluate.py's JSON
+    (out / "eval.json").write_text(json.dumps([{k: v for k, v in e.items() if k != "success_rate_sampled"}
+                                               for e in json.loads((out / "eval.json").read_text())]))
+    extra = tmp_path / "sampled" / "TAC-ButtonPress-v1" / "ee_space" / "seed0.json"
+    extra.parent.mkdir(parents=True)
+    extra.write_text(json.dumps({**sampled[0], "success_rate": 0.25}))
+    summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results", sampled_dir=tmp_path / "sampled"))
+    assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"]["mean"] == 0.25
     assert (tmp_path / "results" / "curves_TAC-ButtonPress-v1.png").stat().st_size > 1000
 
 
