@@ -51,6 +51,10 @@ class Args:
     seed: int = 0
     policy_dir: Path | None = None
     """where the shipped policies are (default: assets/policies)"""
+    sampled_actions: bool = True
+    """sample each action from the policy as in training (seeded by --seed) rather than take
+    its most likely one: a memoryless greedy TAC policy can get stuck repeating one controller
+    where it must alternate two (the door)"""
 
 
 def shipped_policy(env_id: str, policy_dir: Path | None = None) -> Path | None:
@@ -64,12 +68,17 @@ def _frame(env) -> np.ndarray:
     return img[0] if img.ndim == 4 else img
 
 
-def policy_rollout(model, meta: dict, env_id: str, variation: int, seed: int, video: Path | None) -> tuple[dict, dict]:
+def policy_rollout(model, meta: dict, env_id: str, variation: int, seed: int, video: Path | None,
+                   deterministic: bool = False) -> tuple[dict, dict]:
     """One episode of the shipped policy; returns the result and the keypoint sample (image, found pixels)."""
     env = make_policy_env(env_id, METHOD, split="test", variation=variation, keypoints=meta.get("keypoints", "descriptor"),
                           render_mode="rgb_array" if video is not None else None)
     frames: list = []
-    r = run_policy_episode(env, model, seed + variation, on_step=(lambda: frames.append(_frame(env))) if video is not None else None)
+    if not deterministic:
+        import torch
+
+        torch.manual_seed(seed + variation)
+    r = run_policy_episode(env, model, seed + variation, deterministic, on_step=(lambda: frames.append(_frame(env))) if video is not None else None)
     provider = env.env.provider
     sample = None
     if getattr(provider, "last", None) is not None and getattr(provider, "last_images", None) is not None:
@@ -146,13 +155,15 @@ def main(args: Args) -> dict:
             model = PPO.load(policy, device="cpu")
             samples = []
             for i, v in enumerate(tqdm(args.variations, desc=env_id, leave=False)):
-                r, s = policy_rollout(model, meta, env_id, v, args.seed, args.out / f"{env_id}.mp4" if i == 0 else None)
+                r, s = policy_rollout(model, meta, env_id, v, args.seed, args.out / f"{env_id}.mp4" if i == 0 else None,
+                                      deterministic=not args.sampled_actions)
                 results.append(r)
                 if s is not None:
                     samples.append(s)
             if samples:
                 keypoint_figure(env_id, samples, args.out / f"keypoints_{env_id}.png")
-            label = f"PPO {METHOD} ({policy.name}), {meta.get('keypoints', 'descriptor')} keypoints"
+            label = (f"PPO {METHOD} ({policy.name}), {meta.get('keypoints', 'descriptor')} keypoints, "
+                     f"{'sampled' if args.sampled_actions else 'most likely'} actions")
         else:
             results = [scripted_rollout(env_id, v, args.seed, args.out / f"{env_id}.mp4" if i == 0 else None)
                        for i, v in enumerate(tqdm(args.variations, desc=env_id, leave=False))]

@@ -49,7 +49,8 @@ def ship_policy(run: Path, name: str = "") -> Path:
     dest = assets_dir() / "policies" / f"{meta['env_id']}_{meta['method']}{'_' + name if name else ''}.zip"
     dest.parent.mkdir(parents=True, exist_ok=True)
     shutil.copy(run / "final.zip", dest)
-    meta.update({"held_out_success": state["evals"][-1]["success_rate"], "from_run": str(run),
+    meta.update({"held_out_success": state["evals"][-1]["success_rate"],
+                 "held_out_success_sampled": state["evals"][-1].get("success_rate_sampled"), "from_run": str(run),
                  "trained_on": "2-core x86_64 CPU, physx_cpu", "config": state.get("config")})
     dest.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
     return dest
