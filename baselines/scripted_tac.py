@@ -83,6 +83,9 @@ class Args:
     """compose at most this many controllers per policy step (default: the script's own levels);
     a longer plan is sent in chunks of this size on successive policy steps, round robin — what a
     policy with fewer priority levels would have to do"""
+    single_keypoint: bool = False
+    """door only: the plan with the single keypoint handle_top (the controller set of the
+    single-keypoint policy that learned keypoints are evaluated with)"""
 
 
 class _View:
@@ -180,7 +183,8 @@ class DoorScript(Script):
     levels = 4
     first = "orient"
     ROT = ("rot(z_ee->-y_obj)", "rot(y_ee->z_obj)")
-    GRASP, ROOT = 3, 0  # handle_top (near the lever's tip), handle_root (on the spindle)
+    GRASP = 3  # handle_top (near the lever's tip)
+    TURN = "curl(-x_obj)@kp0"  # about the spindle through handle_root
     TURNED = 1.3  # rad, past the latch's 1.22
     LATCH = 0.02  # rad, door angle below which the latch can catch
 
@@ -211,21 +215,30 @@ class DoorScript(Script):
             self._goto("reach")
 
     def controllers(self, v):
-        g, root, rot = self.GRASP, self.ROOT, self.ROT
+        g, turn, rot = self.GRASP, self.TURN, self.ROT
         latched = v.scalar("door_angle") < self.LATCH
         return {
             "orient": rot + (f"force(z_obj)@kp{g}", f"force(y_obj)@kp{g}"),
             "reach": (f"pos(err)@kp{g}",) + rot,
-            "turn": (f"curl(-x_obj)@kp{root}",),
-            "close": ("gripper(close)", f"curl(-x_obj)@kp{root}") if latched else ("gripper(close)",) + rot,
-            "pull": ("force(-x_obj)", f"curl(-x_obj)@kp{root}"),
+            "turn": (turn,),
+            "close": ("gripper(close)", turn) if latched else ("gripper(close)",) + rot,
+            "pull": ("force(-x_obj)", turn),
             "pull_free": ("force(-x_obj)",) + rot,
             "reopen": ("gripper(open)",) + rot,
             "realign": rot + (f"force(z_obj)@kp{g}", f"force(y_obj)@kp{g}"),
         }[self.phase]
 
 
+class SingleKeypointDoorScript(DoorScript):
+    """The door plan with one keypoint (``handle_top``, kp0 of its provider): the turn circles
+    the handle frame's origin (``curl(-x_obj)``, the spindle) instead of ``handle_root``."""
+
+    GRASP = 0
+    TURN = "curl(-x_obj)"
+
+
 SCRIPTS = {"button_press": ButtonScript, "block_tumble": BlockScript, "door_open": DoorScript}
+SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_top")}
 
 
 def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
@@ -238,8 +251,19 @@ def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
         kwargs["render_mode"] = "rgb_array"
         kwargs["human_render_camera_configs"] = dict(width=args.video_size, height=args.video_size)
     env = gym.make(args.env_id, **kwargs)
-    levels = args.max_levels or SCRIPTS[TASK_OF_ENV[args.env_id]].levels
-    return TACWrapper(env, "keypoints+axes", "ground_truth", priority_levels=levels, hold_steps=args.hold_steps)
+    script, keypoints = script_for(args)
+    levels = args.max_levels or script.levels
+    return TACWrapper(env, "keypoints+axes", keypoints, priority_levels=levels, hold_steps=args.hold_steps)
+
+
+def script_for(args: Args) -> tuple[type, str]:
+    """The script class for ``args`` and the keypoint provider it plans with."""
+    task = TASK_OF_ENV[args.env_id]
+    if args.single_keypoint:
+        if task not in SINGLE_KEYPOINT:
+            raise ValueError(f"--single-keypoint: allowed only for {[e for e, t in TASK_OF_ENV.items() if t in SINGLE_KEYPOINT]}, not {args.env_id}")
+        return SINGLE_KEYPOINT[task]
+    return SCRIPTS[task], "ground_truth"
 
 
 def chunk_plan(names: tuple[str, ...], levels: int, step: int) -> tuple[str, ...]:
@@ -291,7 +315,7 @@ def main(args: Args) -> dict:
         raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
     if args.max_levels is not None and args.max_levels < 1:
         raise ValueError(f"--max-levels {args.max_levels}: allowed None or an integer >= 1")
-    task = TASK_OF_ENV[args.env_id]
+    script_cls, keypoints = script_for(args)
     probe = make_env(args, 0, render=False)
     n_var = len(probe.unwrapped.specs)
     probe.close()
@@ -299,7 +323,7 @@ def main(args: Args) -> dict:
     bad = [v for v in variations if not 0 <= v < n_var]
     if bad:
         raise ValueError(f"--variations {bad}: allowed 0..{n_var - 1} for the {args.split} split")
-    script = SCRIPTS[task]()
+    script = script_cls()
     results = []
     t0 = time.time()
     for v in tqdm(variations, desc=args.env_id):
@@ -314,7 +338,8 @@ def main(args: Args) -> dict:
         "split": args.split,
         "handle_family": args.handle_family,
         "controllers": "keypoints+axes",
-        "keypoints": "ground_truth",
+        "keypoints": keypoints,
+        "num_controllers": len(probe.controllers),
         "priority_levels": args.max_levels or script.levels,
         "hold_steps": args.hold_steps,
         "success_rate": solved / len(results) if results else 0.0,

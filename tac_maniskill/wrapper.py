@@ -216,6 +216,10 @@ class TACWrapper(gym.Wrapper):
         self.track_refresh = self.controllers.refresh if (track_object if track_object is not None else (finer and can_track)) else None
         if self.track_refresh == "reset":
             self.track_refresh = None
+        #: keypoint-free curl attractors circle the object frame's origin (read with the targets)
+        self._needs_origin = any(c.variant == "curl_origin" for c in self.controllers)
+        if self._needs_origin and not can_track:
+            raise ValueError(f"keypoint-free curl attractors need env.object_pose_matrix(); {type(base).__name__} has none")
         self._attached: Optional[tuple[torch.Tensor, torch.Tensor]] = None  # (keypoints, axes) in the object frame
         n = len(self.controllers)
         self._names = self.controllers.names + [NONE_NAME]
@@ -329,14 +333,19 @@ class TACWrapper(gym.Wrapper):
         self._set_targets(local_kp @ R.transpose(1, 2) + t.unsqueeze(1), R @ local_axes)
 
     def _set_targets(self, kp: torch.Tensor, axes: torch.Tensor, rows=None) -> None:
+        origin = self._object_pose()[:, :3, 3].to(torch.float32) if self._needs_origin else None
         if self._targets is None:
-            self._targets = Targets(kp.to(torch.float32), candidate_axes(axes.to(torch.float32)))
+            self._targets = Targets(kp.to(torch.float32), candidate_axes(axes.to(torch.float32)), origin)
         elif rows is None:
             self._targets.keypoints.copy_(kp)
             self._targets.axes[:, 3:] = axes.transpose(1, 2)
+            if origin is not None:
+                self._targets.origin.copy_(origin)
         else:
             self._targets.keypoints[rows] = kp[rows].to(torch.float32)
             self._targets.axes[rows, 3:] = axes[rows].transpose(1, 2).to(torch.float32)
+            if origin is not None:
+                self._targets.origin[rows] = origin[rows]
 
     def _ee_state(self, plan: ControllerPlan) -> EEState:
         raw = self.base_env.agent.tcp.pose.raw_pose

@@ -34,7 +34,7 @@ SIZES = {"button_press": (5, 14, 2), "block_tumble": (10, 40, 10), "door_open": 
 NAME = re.compile(
     r"^(pos\((err|-?[xyz]_(w|obj))\)@kp\d+"
     r"|force\(-?[xyz]_(w|obj)\)(@kp\d+)?"
-    r"|curl\(-?[xyz]_(w|obj)\)@kp\d+"
+    r"|curl\(-?[xyz]_(w|obj)\)(@kp\d+)?"
     r"|rot\(-?[xyz]_ee->-?[xyz]_(w|obj)\)"
     r"|gripper\((open|close)\))$"
 )
@@ -93,6 +93,25 @@ def test_button_and_block_sets_follow_appendix_b():
 def test_generated_set_grows_with_the_keypoints():
     assert len(keypoints_axes_set("button_press", num_keypoints=3)) == 3 + 9 + 6
     assert len(keypoints_axes_set("door_open", num_keypoints=5)) == 2 + 5 + 18 + 15 + 3 + 15
+    assert len(keypoints_axes_set("door_open", num_keypoints=1)) == 2 + 1 + 18 + 3 + 3 + 3
+
+
+def test_single_keypoint_door_set_curls_about_the_object_origin():
+    single = keypoints_axes_set("door_open", num_keypoints=1)
+    curls = [c for c in single if c.kind is Kind.CURL]
+    assert [c.name for c in curls] == ["curl(-x_obj)", "curl(-y_obj)", "curl(-z_obj)"]
+    assert all(c.keypoint is None and c.variant == "curl_origin" for c in curls)
+    assert all(NAME.match(n) for n in single.names)
+    # with the object origin where the 4-keypoint scene has kp1, the keypoint-free curl moves
+    # the EE exactly as curl(-x_obj)@kp1 does
+    state, targets = _simple_scene()
+    expected, _ = _one(keypoints_axes_set("door_open"), "curl(-x_obj)@kp1", state, targets)
+    with_origin = Targets(targets.keypoints[:, :1], targets.axes, origin=torch.tensor([[0.0, 0.2, 0.0]]))
+    dx, dR = _one(single, "curl(-x_obj)", state, with_origin)
+    torch.testing.assert_close(dx, expected)
+    assert dx[0, 2] > 0 and dR.abs().max() == 0
+    with pytest.raises(ValueError, match="origin"):
+        _one(single, "curl(-x_obj)", state, Targets(targets.keypoints[:, :1], targets.axes))
 
 
 def test_bad_specs_and_sets_raise():

@@ -56,6 +56,18 @@ def test_door_opens_with_two_levels(tmp_path):
     assert result["success_rate"] == 1.0, result["results"]
 
 
+def test_single_keypoint_door_plan_opens_config_b(tmp_path):
+    """One keypoint (handle_top) and curls about the handle frame's origin open even the
+    config_b handles, whose root is too tall to grasp: the plan the single-keypoint policy
+    (and the keypoints learned for it) can follow."""
+    result = main(Args(env_id="TAC-DoorOpen-v1", split="test", out=tmp_path / "r.json", variations=[1], max_levels=2,
+                       handle_family="config_b", single_keypoint=True))
+    assert result["keypoints"] == "ground_truth:handle_top" and result["num_controllers"] == 30
+    assert result["success_rate"] == 1.0, result["results"]
+    with pytest.raises(ValueError, match="--single-keypoint"):
+        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", single_keypoint=True))
+
+
 def test_bad_max_levels(tmp_path):
     with pytest.raises(ValueError, match="--max-levels 0"):
         main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "r.json", max_levels=0))

@@ -31,6 +31,11 @@ that the counts come out as in Table II:
   force attractor along each handle axis (4 × 3 = 12). The curl attractors turn right-handed
   about the *negative* handle axes, like the paper's force controllers: about −x_obj (the
   spindle's positive direction) that turns the lever tip down, which is what frees the latch.
+  With a single keypoint (the paper's policy for learning keypoints, section VII-B: "the door
+  opening can be performed with only 1 keypoint target") a curl about that keypoint would
+  circle the grasp point itself, so the 3 curls turn about the handle axes through the handle
+  frame's origin (its spindle, from the object state like the axes): ``curl(-x_obj)`` etc.,
+  30 controllers in all.
 
 **TAC (Manual)** uses hand-chosen controllers with the env's ground-truth semantic points as
 targets (``ground_truth_targets``): button 5, tumble 10, door 8. **TAC (Keypoints)** is the
@@ -115,7 +120,7 @@ def _force(axis: Axis, g: Gains, kp: Optional[int] = None) -> ControllerSpec:
     return ControllerSpec(Kind.FORCE, keypoint=kp, axis=axis, gains=g)
 
 
-def _curl(kp: int, axis: Axis, g: Gains) -> ControllerSpec:
+def _curl(kp: Optional[int], axis: Axis, g: Gains) -> ControllerSpec:
     return ControllerSpec(Kind.CURL, keypoint=kp, axis=axis, gains=g)
 
 
@@ -222,7 +227,11 @@ def keypoints_axes_set(
         out += [_gripper(GRIPPER_OPEN), _gripper(GRIPPER_CLOSED)]
         out += [_pos(i, None, g) for i in kps]
         out += [_rot(e, sa, g) for e in EE_AXES for a in object_axes for sa in (a, -a)]
-        out += [_curl(i, -a, g) for i in kps for a in object_axes]
+        # one keypoint: a curl about it would circle the grasp point itself (radius 0 while
+        # holding the lever), so the curls turn about the handle's own axes through its frame
+        # origin (the spindle), read from the object state like the axes
+        curl_centres = kps if k > 1 else [None]
+        out += [_curl(i, -a, g) for i in curl_centres for a in object_axes]
         out += [_force(-a, g) for a in object_axes]
         out += [_force(a, g, kp=i) for i in kps for a in object_axes]
     return ControllerSet(

@@ -185,7 +185,7 @@ class ControllerSpec:
             raise ValueError(f"axis {ax.label} must be a world or object axis")
         needs = {
             Kind.POSITION: dict(keypoint=True, ee_axis=False, gripper=False),
-            Kind.CURL: dict(keypoint=True, axis=True, ee_axis=False, gripper=False),
+            Kind.CURL: dict(axis=True, ee_axis=False, gripper=False),  # no keypoint: the object origin
             Kind.FORCE: dict(axis=True, ee_axis=False, gripper=False),
             Kind.ROTATION: dict(keypoint=False, axis=True, ee_axis=True, gripper=False),
             Kind.GRIPPER: dict(keypoint=False, axis=False, ee_axis=False, gripper=True),
@@ -210,6 +210,8 @@ class ControllerSpec:
             return "pos_err" if self.axis is None else "pos_axis"
         if self.kind is Kind.FORCE:
             return "force" if self.keypoint is None else "force_kp"
+        if self.kind is Kind.CURL:
+            return "curl" if self.keypoint is not None else "curl_origin"
         return self.kind.value
 
     @property
@@ -321,10 +323,13 @@ class Targets:
     Attributes:
         keypoints: (B, K, 3) keypoints, m.
         axes: (B, 6, 3) candidate axes as rows: world x, y, z, then object x, y, z (unit).
+        origin: (B, 3) origin of the object frame (the frame of the object axes), m, or None
+            when the env has no object pose; the centre of keypoint-free curl attractors.
     """
 
     keypoints: torch.Tensor
     axes: torch.Tensor
+    origin: Optional[torch.Tensor] = None
 
 
 def candidate_axes(object_axes: torch.Tensor) -> torch.Tensor:
@@ -369,7 +374,7 @@ class _Group:
             self.k_f = param(lambda s: s.gains.k_f)
         if variant == "force_kp":
             self.band = column(lambda s: s.gains.force_band)
-        if variant == "curl":
+        if variant in ("curl", "curl_origin"):
             self.speed = param(lambda s: s.gains.curl_speed)
         if variant == "rot":
             unit = [[float(s.ee_axis.sign) if j == s.ee_axis.index else 0.0 for j in range(3)] for s in specs[: 1 if uniform else None]]
@@ -405,6 +410,11 @@ class _Group:
             return self._scaled(d, self.k_p), axis
         if v == "curl":
             return curl_attractor(x, self._target(targets), self._axis(targets), self.speed)
+        if v == "curl_origin":
+            if targets.origin is None:
+                raise ValueError("a keypoint-free curl attractor circles the object frame's origin, but the targets have none "
+                                 "(the env needs object_pose_matrix())")
+            return curl_attractor(x, targets.origin[rows], self._axis(targets), self.speed)
         u = self._axis(targets)
         f = state.force[rows]
         if v == "force":

@@ -18,11 +18,14 @@ and raises ``DescriptorCheckpointError`` on any mismatch rather than loading a w
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import torch
 from torch import nn
 import torch.nn.functional as F
+
+if TYPE_CHECKING:  # numpy is imported where it is used
+    import numpy as np
 
 __all__ = [
     "CHECKPOINT_FORMAT",
