@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional
 
+import numpy as np
 import tyro
 from tqdm import tqdm
 
@@ -39,6 +40,9 @@ from tac_maniskill.training import (
     rollout_n_steps,
     write_json,
 )
+from tac_maniskill.obs_norm import RunningObsNorm, obs_normalizers
+
+REWARD_NORM_FILE = "reward_norm.pkl"
 
 #: Policy-step budget per task shared by all methods (see README).
 DEFAULT_BUDGET = {"TAC-ButtonPress-v1": 60_000, "TAC-BlockTumble-v1": 120_000, "TAC-DoorOpen-v1": 300_000}
@@ -81,10 +85,16 @@ class Args:
     torch_threads: int = 1
     """intra-op threads of the learner process (the MLP is tiny; more threads only spin
     against the env processes for the cores)"""
+    normalize: bool = False
+    """standardise the observations inside the policy (tac_maniskill.obs_norm.RunningObsNorm,
+    statistics saved in the .zip) and scale the rewards by a running estimate of the return's
+    std during training (SB3 VecNormalize, reward only; its statistics are checkpointed), as
+    CleanRL's and the SB3 zoo's PPO do for state observations; runs are filed as ``<label>-norm``"""
 
 
 def run_path(args: Args) -> Path:
-    return args.run_dir / args.env_id / method_label(args.method, args.keypoints, args.env_id, args.priority_levels) / f"seed{args.seed}"
+    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize)
+    return args.run_dir / args.env_id / label / f"seed{args.seed}"
 
 
 def _validate(args: Args) -> int:
@@ -112,14 +122,27 @@ def _callbacks(args, out: Path, state: dict, total: int):
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Progress(BaseCallback):
-        """tqdm bar, periodic checkpoints (with state.json) and held-out evaluation."""
+        """tqdm bar, periodic checkpoints (with state.json), held-out evaluation and, with
+        ``--normalize``, the observation statistics."""
 
         def _on_training_start(self):
+            self.pending: list[np.ndarray] = []  # raw observations of the current rollout
             self.bar = tqdm(total=total, initial=self.num_timesteps, desc=f"{args.env_id} {args.method} s{args.seed}", unit="step")
             self.next_ckpt = (self.num_timesteps // args.checkpoint_every + 1) * args.checkpoint_every
             self.next_eval = (self.num_timesteps // args.eval_every + 1) * args.eval_every
 
+        def _on_rollout_start(self):
+            # the observations of the last rollout enter the statistics only after the PPO
+            # update on that rollout, so each update sees the normalisation its data was
+            # collected with
+            if self.pending:
+                for norm in obs_normalizers(self.model.policy):
+                    norm.update(np.concatenate(self.pending))
+                self.pending = []
+
         def _on_step(self):
+            if args.normalize:
+                self.pending.append(np.array(self.locals["new_obs"], dtype=np.float32))
             self.bar.update(self.training_env.num_envs)
             for info in self.locals.get("infos", []):
                 ep = info.get("episode")
@@ -140,8 +163,15 @@ def _callbacks(args, out: Path, state: dict, total: int):
 
 
 def save_checkpoint(model, out: Path, state: dict) -> None:
+    from stable_baselines3.common.vec_env import VecNormalize
+
     ckpt = out / "checkpoints"
     ckpt.mkdir(parents=True, exist_ok=True)
+    env = model.get_env()
+    if isinstance(env, VecNormalize):  # the reward scale's statistics (the observation ones are in the .zip)
+        tmp = ckpt / "reward_norm.tmp.pkl"
+        env.save(tmp)
+        tmp.replace(ckpt / REWARD_NORM_FILE)
     tmp = ckpt / "latest.tmp.zip"
     model.save(tmp)
     tmp.replace(ckpt / "latest.zip")  # atomic: a kill mid-save keeps the previous checkpoint
@@ -191,7 +221,7 @@ def _train(args: Args) -> Path:
     state_path = out / "state.json"
 
     from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     hp = PAPER_PPO[args.env_id]
     env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS,
@@ -207,14 +237,21 @@ def _train(args: Args) -> Path:
         if state.get("finished"):
             print(f"{out} is already finished ({state['timesteps']} steps)")
             return out
+        if args.normalize:
+            saved = ckpt.parent / REWARD_NORM_FILE
+            venv = VecNormalize.load(str(saved), venv) if saved.exists() else VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=hp.gamma)
         model = PPO.load(ckpt, env=venv, device=args.device, tensorboard_log=str(out / "tb"))
         print(f"resuming {out} at {model.num_timesteps} steps")
     else:
         state = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
                  "timesteps": 0, "evals": [], "finished": False, "start_time": time.time()}
         write_json(out / "config.json", state["config"])
+        policy_kwargs = None
+        if args.normalize:
+            venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=hp.gamma)
+            policy_kwargs = dict(features_extractor_class=RunningObsNorm)
         model = PPO(
-            "MlpPolicy", venv, n_steps=n_steps, batch_size=max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
+            "MlpPolicy", venv, policy_kwargs=policy_kwargs, n_steps=n_steps, batch_size=max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
             gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
             vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=hp.learning_rate, seed=args.seed,
             tensorboard_log=str(out / "tb"), device=args.device, verbose=0,
@@ -232,7 +269,8 @@ def _train(args: Args) -> Path:
     state["env_id"], state["method"], state["seed"] = args.env_id, args.method, args.seed
     write_json(state_path, state)
     write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
-                                    "priority_levels": args.priority_levels, "env_steps": int(model.num_timesteps)})
+                                    "priority_levels": args.priority_levels, "normalize": args.normalize,
+                                    "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
     return out

@@ -43,25 +43,32 @@ KEYPOINT_METHODS = ("tac_keypoints", "tac_keypoints_axes")
 DEFAULT_KEYPOINTS = "descriptor"
 
 
-def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | None = None, priority_levels: int | None = None) -> str:
+def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | None = None, priority_levels: int | None = None,
+                 normalize: bool = False) -> str:
     """The name a run is filed and reported under: the method, with ``-<provider>`` appended
     when a keypoint method uses another provider than the default (e.g.
-    ``tac_keypoints_axes-ground_truth``) and ``-L<n>`` when a TAC method composes another number
-    of priority levels than the task's default (:data:`PRIORITY_LEVELS`)."""
+    ``tac_keypoints_axes-ground_truth``), ``-L<n>`` when a TAC method composes another number
+    of priority levels than the task's default (:data:`PRIORITY_LEVELS`) and ``-norm`` when
+    PPO normalised observations and rewards (``train_ppo --normalize``)."""
     check_method(method)
     label = method
     if method in KEYPOINT_METHODS and keypoints != DEFAULT_KEYPOINTS:
         label += f"-{keypoints}"
     if method != "ee_space" and priority_levels is not None and env_id is not None and priority_levels != PRIORITY_LEVELS[env_id]:
         label += f"-L{priority_levels}"
+    if normalize:
+        label += "-norm"
     return label
 
 
-def parse_method_label(label: str) -> tuple[str, str, int | None]:
+def parse_method_label(label: str) -> tuple[str, str, int | None, bool]:
     """Inverse of :func:`method_label`: ``(method, keypoints, priority_levels or None for the
-    task default)``; ValueError for an unknown label."""
+    task default, normalize)``; ValueError for an unknown label."""
     method, *parts = label.split("-")
     check_method(method)
+    normalize = bool(parts) and parts[-1] == "norm"
+    if normalize:
+        parts.pop()
     levels = None
     if parts and parts[-1][:1] == "L" and parts[-1][1:].isdigit():
         levels = int(parts.pop()[1:])
@@ -70,7 +77,7 @@ def parse_method_label(label: str) -> tuple[str, str, int | None]:
     keypoints = "-".join(parts)
     if keypoints and method not in KEYPOINT_METHODS:
         raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
-    return method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels
+    return method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels, normalize
 
 
 @dataclass(frozen=True)

@@ -135,12 +135,16 @@ def test_method_labels_file_ground_truth_runs_apart():
     assert method_label("tac_keypoints_axes") == "tac_keypoints_axes"
     assert method_label("tac_keypoints_axes", "ground_truth") == "tac_keypoints_axes-ground_truth"
     assert method_label("tac_manual", "ground_truth") == "tac_manual" == method_label("tac_manual", "descriptor")
-    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None)
-    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None)
-    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None)
+    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False)
+    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False)
+    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False)
     label = method_label("tac_keypoints_axes", "ground_truth:top_center_2", "TAC-BlockTumble-v1", 1)
     assert label == "tac_keypoints_axes-ground_truth:top_center_2-L1"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False)
+    label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True)
+    assert label == "tac_keypoints_axes-ground_truth-L1-norm"
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True)
+    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True)
     assert method_label("tac_manual", env_id="TAC-BlockTumble-v1", priority_levels=2) == "tac_manual"  # the block's default
     with pytest.raises(ValueError, match="unknown method 'sac'"):
         parse_method_label("sac")
