@@ -203,3 +203,24 @@ def test_object_cells_restricts_every_choice_to_the_object_and_keeps_log_probs_f
     lp = log_prob(logits, s.cells)
     assert torch.isfinite(lp).all() and lp.item() > -torch.log(torch.tensor(1024.0)).item()  # fewer cells than 1024
     env.close()
+
+
+def test_door_object_cells_are_the_handle_not_the_door_leaf():
+    """On the door the keypoint belongs on the handle: only its pixels count as the object,
+    so every sampled cell lifts to a point on the handle link."""
+    from tac_maniskill.keypoints.capture import render_camera
+
+    env = gym.make("TAC-DoorOpen-v1", obs_mode="state", split="test", variation=0, handle_family="config_a")
+    env.reset(seed=0)
+    u = env.unwrapped
+    provider = LearnedKeypoints(KeypointNet(), mode="sample", generator=torch.Generator().manual_seed(0), object_cells=True)
+    provider(u)
+    handle_px = int(provider.last.mask.sum())
+    whole = int(render_camera(u)["mask"].sum())  # all object links: frame, door leaf, handle
+    assert 0 < handle_px < whole / 3
+    handle = u.object_pose_matrix()[0, :3, 3]
+    for _ in range(4):
+        pts = provider(u)
+        assert bool(provider.last.on_object.all())
+        assert (pts[0, 0] - handle).norm() < 0.2  # on the lever (config_a levers are < 20 cm)
+    env.close()

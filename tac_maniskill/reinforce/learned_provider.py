@@ -3,7 +3,9 @@
 At each reset the provider renders the task's policy camera (128×128 RGB, depth, segmentation),
 runs ψθ, picks one 32×32 cell per keypoint — sampled from the softmax (``mode="sample"``,
 training) or its most likely cell (``mode="greedy"``, evaluation) — and lifts the cell to the
-mean 3D point of its object pixels (:func:`superpixel_points`). A cell without object pixels
+mean 3D point of its object pixels (:func:`superpixel_points`); the "object" is the link the
+keypoint belongs on (:data:`KEYPOINT_LINKS`: the door's handle, not the door leaf around it;
+every object link elsewhere). A cell without object pixels
 gives the mean point of whatever the cell sees (table, wall), flagged in ``last.on_object``:
 choosing off the object then sends the policy to a wrong target, which is the signal REINFORCE
 learns from (falling back to the object's centroid instead would hide the mistake). It plugs into
@@ -26,7 +28,11 @@ from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet, superpixel_p
 
 MODES = ("sample", "greedy")
 
-__all__ = ["MODES", "KeypointSample", "LearnedKeypoints", "image_to_input", "masked_logits", "object_cells_of", "world_points_image"]
+#: The object links a task's keypoint lies on (object pixels for targets and ``object_cells``);
+#: tasks not listed use all their object links.
+KEYPOINT_LINKS = {"door_open": ("handle",)}
+
+__all__ = ["MODES", "KEYPOINT_LINKS", "KeypointSample", "LearnedKeypoints", "image_to_input", "masked_logits", "object_cells_of", "world_points_image"]
 
 
 @dataclass
@@ -110,7 +116,7 @@ class LearnedKeypoints:
         return torch.multinomial(probs.reshape(b * k, n), 1, generator=self.generator).reshape(b, k)
 
     def __call__(self, env, obs=None) -> torch.Tensor:
-        cam = render_camera(env, self.camera)
+        cam = render_camera(env, self.camera, links=KEYPOINT_LINKS.get(getattr(env, "TASK", None)))
         rgb = cam["rgb"].cpu()
         if rgb.shape[1:3] != (GRID * 4, GRID * 4):
             raise ValueError(f"camera {self.camera!r} gives {tuple(rgb.shape[1:3])} images; ψθ needs 128×128")
