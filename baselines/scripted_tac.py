@@ -272,10 +272,13 @@ def chunk_plan(names: tuple[str, ...], levels: int, step: int) -> tuple[str, ...
     return chunks[step % len(chunks)]
 
 
-def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path] = None) -> dict:
+def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path] = None,
+                record: Optional[list] = None) -> dict:
     """One closed-loop episode; returns success, policy and control steps, last phase. The
-    script's plan is cut to the wrapper's priority levels (:func:`chunk_plan`)."""
-    _, info = env.reset(seed=seed)
+    script's plan is cut to the wrapper's priority levels (:func:`chunk_plan`). ``record``: a
+    list that gets one ``(observation, action indices, reward)`` per policy step (the wrapper's
+    batched observation; e.g. demonstrations for behaviour cloning)."""
+    obs, info = env.reset(seed=seed)
     script.reset()
     frames = []
     steps, success = 0, False
@@ -285,7 +288,11 @@ def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path
         levels = env.priority_levels
         names = chunk_plan(tuple(script.act(_View(env, info))), levels, steps)
         names = names + ("none",) * (levels - len(names))
-        _, _, terminated, truncated, info = env.step(env.controllers.indices(names))
+        action = env.controllers.indices(names)
+        next_obs, reward, terminated, truncated, info = env.step(action)
+        if record is not None:
+            record.append((obs, action, float(reward.reshape(-1)[0])))
+        obs = next_obs
         steps += 1
         success = bool(info["success"].reshape(-1)[0])
         if bool(terminated.reshape(-1)[0]) or bool(truncated.reshape(-1)[0]):

@@ -90,6 +90,10 @@ class Args:
     statistics saved in the .zip) and scale the rewards by a running estimate of the return's
     std during training (SB3 VecNormalize, reward only; its statistics are checkpointed), as
     CleanRL's and the SB3 zoo's PPO do for state observations; runs are filed as ``<label>-norm``"""
+    init_from: Optional[Path] = None
+    """start a new run from this SB3 .zip's policy and value weights (e.g. a behaviour-cloned
+    policy, baselines/pretrain_bc.py) instead of a random initialisation; its observation and
+    action spaces must be this run's. The run is evaluated once before training (0 steps)"""
 
 
 def run_path(args: Args) -> Path:
@@ -115,6 +119,10 @@ def _validate(args: Args) -> int:
         raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
     if args.checkpoint_every <= 0 or args.eval_every <= 0:
         raise ValueError("checkpoint_every and eval_every must be positive")
+    if args.init_from is not None and not args.init_from.is_file():
+        raise FileNotFoundError(f"--init-from {args.init_from}: no such file (an SB3 .zip)")
+    if args.init_from is not None and args.normalize:
+        raise ValueError("--init-from with --normalize: the initial policy has no observation statistics; use one or the other")
     return total
 
 
@@ -130,6 +138,8 @@ def _callbacks(args, out: Path, state: dict, total: int):
             self.bar = tqdm(total=total, initial=self.num_timesteps, desc=f"{args.env_id} {args.method} s{args.seed}", unit="step")
             self.next_ckpt = (self.num_timesteps // args.checkpoint_every + 1) * args.checkpoint_every
             self.next_eval = (self.num_timesteps // args.eval_every + 1) * args.eval_every
+            if args.init_from is not None and not state["evals"]:  # the starting point of the curve
+                run_eval(self.model, args, out, state, self.logger)
 
         def _on_rollout_start(self):
             # the observations of the last rollout enter the statistics only after the PPO
@@ -203,6 +213,22 @@ def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
     return res
 
 
+def init_weights(model, path: Path) -> None:
+    """Copy the policy (and value) weights of the SB3 model at ``path`` into ``model``; a
+    ValueError names the mismatch when its spaces or network shapes differ."""
+    from stable_baselines3 import PPO
+
+    src = PPO.load(path, device="cpu")
+    for name in ("action_space", "observation_space"):
+        mine, theirs = getattr(model, name), getattr(src, name)
+        if mine != theirs:
+            raise ValueError(f"--init-from {path}: its {name} {theirs} is not this run's {mine}")
+    try:
+        model.policy.load_state_dict(src.policy.state_dict())
+    except RuntimeError as e:
+        raise ValueError(f"--init-from {path}: its network does not match this run's ({e})") from None
+
+
 def main(args: Args) -> Path:
     """Train (or resume) one run; returns its directory."""
     import torch
@@ -256,6 +282,8 @@ def _train(args: Args) -> Path:
             vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=hp.learning_rate, seed=args.seed,
             tensorboard_log=str(out / "tb"), device=args.device, verbose=0,
         )
+        if args.init_from is not None:
+            init_weights(model, args.init_from)
         write_json(state_path, state)
     state.setdefault("start_time", time.time())
     remaining = total - model.num_timesteps

@@ -1,0 +1,212 @@
+"""Behaviour-clone a scripted TAC plan into an SB3 PPO policy (a starting point for PPO).
+
+    python baselines/pretrain_bc.py --env-id TAC-DoorOpen-v1 --single-keypoint \\
+        --episodes 40 --out runs/bc/TAC-DoorOpen-v1_single.zip
+    python baselines/train_ppo.py --env-id TAC-DoorOpen-v1 --keypoints ground_truth:handle_top \\
+        --init-from runs/bc/TAC-DoorOpen-v1_single.zip --run-dir runs/from_bc ...
+
+The scripted solver of ``baselines/scripted_tac.py`` runs on ``--episodes`` train variations in
+the very env a ``tac_keypoints_axes`` PPO policy trains in (``training.make_policy_env``, the
+script's keypoint provider and the task's priority levels). The episodes that succeed are the
+demonstrations: the policy head is fitted by maximum likelihood to the script's controller
+choices (per level of the MultiDiscrete action), the value head to the demonstrations'
+discounted returns (the task's PPO gamma). A memoryless policy cannot copy the script exactly
+(the script's phases and its round-robin chunks of a longer plan are hidden state), which is
+why the result is a start for PPO, not the end.
+
+Writes the SB3 ``.zip`` (load it with ``PPO.load`` or pass it to ``train_ppo --init-from``) and
+``<out>.json``: demonstrations kept, action accuracy on held-out demonstration steps and the
+held-out success of the cloned policy (greedy and sampled). Demonstrations are cached in
+``<out>.demos.npz`` (reused when the arguments match). TensorBoard logs under ``<out>.tb/``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import torch
+import tyro
+from tqdm import tqdm
+
+import tac_maniskill  # noqa: F401  (registers the tasks)
+from scripted_tac import TASK_OF_ENV, Args as ScriptArgs, run_episode, script_for
+from tac_maniskill.training import PAPER_PPO, PRIORITY_LEVELS, evaluate_policy, make_policy_env, write_json
+from tac_maniskill.wrapper import SB3Env
+
+METHOD = "tac_keypoints_axes"  # the scripts plan over the Keypoints+Axes set
+
+
+@dataclass
+class Args:
+    env_id: str = "TAC-DoorOpen-v1"
+    single_keypoint: bool = False
+    """the script's single-keypoint plan (door: handle_top only, ``ground_truth:handle_top``)"""
+    episodes: int = 40
+    """scripted episodes, one per train variation 0..episodes-1 (only successful ones are kept)"""
+    priority_levels: Optional[int] = None
+    """controllers per step (default: the task's PRIORITY_LEVELS, as train_ppo uses)"""
+    epochs: int = 200
+    batch_size: int = 256
+    learning_rate: float = 1e-3
+    holdout: float = 0.1
+    """fraction of the demonstration episodes kept out of fitting to measure action accuracy"""
+    eval_variations: int = 15
+    """held-out test variations the cloned policy is evaluated on (0: no evaluation)"""
+    seed: int = 0
+    out: Path = Path("runs/bc/policy.zip")
+
+
+def _check(args: Args) -> None:
+    if args.env_id not in TASK_OF_ENV:
+        raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
+    for name in ("episodes", "epochs", "batch_size"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)}: must be >= 1")
+    if not 0.0 <= args.holdout < 1.0:
+        raise ValueError(f"--holdout {args.holdout}: allowed 0 <= holdout < 1")
+    if args.learning_rate <= 0:
+        raise ValueError(f"--learning-rate {args.learning_rate}: must be positive")
+    if args.out.suffix != ".zip":
+        raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
+
+
+def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
+    """``G_t = r_t + gamma G_{t+1}`` over one episode (the value head's regression target)."""
+    out = np.zeros(len(rewards), dtype=np.float64)
+    g = 0.0
+    for t in range(len(rewards) - 1, -1, -1):
+        g = rewards[t] + gamma * g
+        out[t] = g
+    return out.astype(np.float32)
+
+
+def collect_demos(args: Args, keypoints: str, levels: int) -> dict:
+    """Scripted episodes on train variations; ``{"obs", "actions", "returns", "episode"}`` of
+    the successful ones plus per-episode records."""
+    script_cls, _ = script_for(ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint))
+    script = script_cls()
+    gamma = PAPER_PPO[args.env_id].gamma
+    obs, actions, returns, episode, records = [], [], [], [], []
+    for v in tqdm(range(args.episodes), desc=f"demos {args.env_id}"):
+        env = make_policy_env(args.env_id, METHOD, split="train", variation=v, keypoints=keypoints, priority_levels=levels)
+        steps: list = []
+        r = run_episode(env.env, script, seed=args.seed + v, record=steps)
+        env.close()
+        records.append({"variation": v, "success": r["success"], "steps": r["steps"]})
+        if not r["success"]:
+            continue
+        obs.append(np.stack([SB3Env._unbatch(o) for o, _, _ in steps]).astype(np.float32))
+        actions.append(np.asarray([a for _, a, _ in steps], dtype=np.int64))
+        returns.append(discounted_returns(np.asarray([rw for _, _, rw in steps]), gamma))
+        episode.append(np.full(len(steps), len(obs) - 1))
+    if not obs:
+        raise RuntimeError(f"no scripted episode succeeded on train variations 0..{args.episodes - 1}: nothing to clone")
+    return {"obs": np.concatenate(obs), "actions": np.concatenate(actions), "returns": np.concatenate(returns),
+            "episode": np.concatenate(episode), "records": records}
+
+
+def _demo_key(args: Args, keypoints: str, levels: int) -> str:
+    return json.dumps({"env_id": args.env_id, "keypoints": keypoints, "levels": levels, "episodes": args.episodes, "seed": args.seed})
+
+
+def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
+    cache = args.out.with_suffix(".demos.npz")
+    key = _demo_key(args, keypoints, levels)
+    if cache.exists():
+        data = np.load(cache, allow_pickle=False)
+        if str(data["key"]) == key:
+            out = {k: data[k] for k in ("obs", "actions", "returns", "episode")}
+            out["records"] = json.loads(str(data["records"]))
+            return out
+    demos = collect_demos(args, keypoints, levels)
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    tmp = cache.with_suffix(".tmp.npz")
+    np.savez(tmp, key=key, records=json.dumps(demos["records"]), **{k: demos[k] for k in ("obs", "actions", "returns", "episode")})
+    tmp.replace(cache)
+    return demos
+
+
+def fit(model, demos: dict, args: Args) -> dict:
+    """Maximum likelihood on the demonstrations' actions, MSE on their returns; returns the
+    held-out action accuracy (all levels right, and per level)."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    policy = model.policy
+    rng = np.random.default_rng(args.seed)
+    n_ep = int(demos["episode"].max()) + 1
+    held = set(rng.permutation(n_ep)[: int(round(args.holdout * n_ep))].tolist()) if n_ep > 1 else set()
+    is_held = np.isin(demos["episode"], list(held))
+    obs = torch.as_tensor(demos["obs"])
+    act = torch.as_tensor(demos["actions"])
+    ret = torch.as_tensor(demos["returns"])
+    train_idx = np.flatnonzero(~is_held)
+    opt = torch.optim.Adam(policy.parameters(), lr=args.learning_rate)
+    writer = SummaryWriter(str(args.out.with_suffix(".tb")))
+    policy.set_training_mode(True)
+    step = 0
+    for epoch in tqdm(range(args.epochs), desc="behaviour cloning"):
+        for b in np.array_split(rng.permutation(train_idx), max(1, len(train_idx) // args.batch_size)):
+            values, log_prob, _ = policy.evaluate_actions(obs[b], act[b])
+            pi_loss = -log_prob.mean()
+            v_loss = torch.nn.functional.mse_loss(values.flatten(), ret[b])
+            opt.zero_grad()
+            (pi_loss + 0.5 * v_loss).backward()
+            opt.step()
+            if step == 0:
+                initial_nll = pi_loss.item()
+            step += 1
+        writer.add_scalar("bc/nll", pi_loss.item(), epoch)
+        writer.add_scalar("bc/value_mse", v_loss.item(), epoch)
+    policy.set_training_mode(False)
+    writer.close()
+    stats = {"train_steps": int(len(train_idx)), "heldout_steps": int(is_held.sum()), "initial_nll": round(initial_nll, 4),
+             "final_nll": round(pi_loss.item(), 4)}
+    if is_held.any():
+        with torch.no_grad():
+            pred = torch.as_tensor(np.stack([policy.predict(o, deterministic=True)[0] for o in demos["obs"][is_held]]))
+        right = pred.reshape(act[is_held].shape) == act[is_held]
+        stats["heldout_accuracy"] = float(right.all(dim=-1).float().mean()) if right.ndim > 1 else float(right.float().mean())
+        if right.ndim > 1:
+            stats["heldout_accuracy_per_level"] = [round(float(x), 4) for x in right.float().mean(dim=0)]
+    return stats
+
+
+def main(args: Args) -> dict:
+    _check(args)
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    _, keypoints = script_for(ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint))
+    levels = args.priority_levels or PRIORITY_LEVELS[args.env_id]
+    torch.manual_seed(args.seed)
+    t0 = time.time()
+    demos = load_or_collect(args, keypoints, levels)
+    t_demos = time.time() - t0
+    env = DummyVecEnv([lambda: make_policy_env(args.env_id, METHOD, split="train", variation=0, keypoints=keypoints, priority_levels=levels)])
+    model = PPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
+    stats = fit(model, demos, args)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    model.save(args.out)
+    env.close()
+    out = {"env_id": args.env_id, "method": METHOD, "keypoints": keypoints, "priority_levels": levels,
+           "demos_kept": int(demos["episode"].max()) + 1, "demos_tried": len(demos["records"]),
+           "demo_steps": int(len(demos["actions"])), **stats, "collect_s": round(t_demos, 1),
+           "wall_s": round(time.time() - t0, 1), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}}
+    if args.eval_variations > 0:
+        kw = dict(keypoints=keypoints, seed=args.seed, priority_levels=levels, progress=True)
+        out["success_rate"] = evaluate_policy(model, args.env_id, METHOD, range(args.eval_variations), **kw)["success_rate"]
+        torch.manual_seed(args.seed)
+        out["success_rate_sampled"] = evaluate_policy(model, args.env_id, METHOD, range(args.eval_variations), deterministic=False, **kw)["success_rate"]
+        out["wall_s"] = round(time.time() - t0, 1)
+    write_json(args.out.with_suffix(".json"), out)
+    print(json.dumps({k: v for k, v in out.items() if k != "args"}, indent=2))
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))

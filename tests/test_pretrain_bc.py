@@ -1,0 +1,78 @@
+"""Behaviour cloning of a scripted plan (baselines/pretrain_bc.py) and PPO started from it."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "baselines"))
+
+import pretrain_bc  # noqa: E402
+import train_ppo  # noqa: E402
+
+
+def test_discounted_returns():
+    g = pretrain_bc.discounted_returns(np.array([1.0, 0.0, 2.0]), 0.5)
+    np.testing.assert_allclose(g, [1.0 + 0.5 * 0.0 + 0.25 * 2.0, 0.0 + 0.5 * 2.0, 2.0])
+
+
+def test_bad_arguments(tmp_path):
+    with pytest.raises(ValueError, match="--episodes 0"):
+        pretrain_bc.main(pretrain_bc.Args(episodes=0, out=tmp_path / "p.zip"))
+    with pytest.raises(ValueError, match="must end in .zip"):
+        pretrain_bc.main(pretrain_bc.Args(out=tmp_path / "p.pt"))
+    with pytest.raises(ValueError, match="--holdout 1.0"):
+        pretrain_bc.main(pretrain_bc.Args(holdout=1.0, out=tmp_path / "p.zip"))
+    with pytest.raises(ValueError, match="--single-keypoint: allowed only for"):
+        pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", single_keypoint=True, out=tmp_path / "p.zip"))
+
+
+def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
+    bc = tmp_path / "bc" / "button.zip"
+    args = pretrain_bc.Args(env_id="TAC-ButtonPress-v1", episodes=3, epochs=150, holdout=0.34, eval_variations=0, out=bc)
+    out = pretrain_bc.main(args)
+    assert out["demos_kept"] >= 2 and out["demo_steps"] > 20 and bc.is_file()
+    assert out["heldout_steps"] > 0 and 0.0 <= out["heldout_accuracy"] <= 1.0
+    # fitted: the untrained policy is near uniform over the 14 button controllers; the fit
+    # roughly halves its negative log-likelihood (the plan alternates two controllers in some
+    # states, which no memoryless policy copies exactly)
+    from stable_baselines3 import PPO
+
+    assert abs(out["initial_nll"] - math.log(14)) < 0.3
+    assert out["final_nll"] < 0.6 * out["initial_nll"]
+    assert json.loads(bc.with_suffix(".json").read_text())["demos_kept"] == out["demos_kept"]
+    # the demonstrations are cached: a second fit does not run the script again
+    monkeypatch.setattr(pretrain_bc, "collect_demos", lambda *a: pytest.fail("demonstrations not reused"))
+    assert pretrain_bc.main(pretrain_bc.Args(**{**vars(args), "epochs": 1}))["demo_steps"] == out["demo_steps"]
+
+    # PPO from the cloned weights: evaluated before training, and the weights are the clone's
+    ppo_args = dict(env_id="TAC-ButtonPress-v1", method="tac_keypoints_axes", keypoints="ground_truth", total_steps=120,
+                    num_envs=1, run_dir=tmp_path / "runs", checkpoint_every=120, eval_every=120, eval_variations=1,
+                    eval_sampled=False, init_from=bc)
+    seen = {}
+    real_eval = train_ppo.run_eval
+
+    def spy(model, *a, **k):
+        if model.num_timesteps == 0:
+            import torch
+
+            seen["same"] = all(torch.equal(p, q) for p, q in zip(model.policy.state_dict().values(),
+                                                                  PPO.load(bc, device="cpu").policy.state_dict().values()))
+        return real_eval(model, *a, **k)
+
+    monkeypatch.setattr(train_ppo, "run_eval", spy)
+    run = train_ppo.main(train_ppo.Args(**ppo_args))
+    evals = json.loads((run / "eval.json").read_text())
+    assert seen["same"] and [e["env_steps"] for e in evals] == [0, 120]
+    assert json.loads((run / "config.json").read_text())["init_from"] == str(bc)
+    # another method's spaces are refused, naming what differs
+    with pytest.raises(ValueError, match="action_space"):
+        train_ppo.main(train_ppo.Args(**{**ppo_args, "method": "ee_space"}))
+    with pytest.raises(FileNotFoundError, match="--init-from"):
+        train_ppo.main(train_ppo.Args(**{**ppo_args, "init_from": tmp_path / "missing.zip", "force": True}))
