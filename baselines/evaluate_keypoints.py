@@ -31,7 +31,6 @@ import train_keypoints_reinforce as T  # noqa: E402
 
 from tac_maniskill.keypoints_provider import GroundTruthKeypoints, resolve_provider  # noqa: E402
 from tac_maniskill.reinforce.keypoint_net import KeypointNet  # noqa: E402
-from tac_maniskill.training import run_policy_episode  # noqa: E402
 
 
 @dataclass
@@ -44,6 +43,9 @@ class Args:
     policy: Optional[Path] = None
     """the frozen single-keypoint policy; default: the one the ψθ checkpoint was trained with"""
     variations: int = 15
+    sampled_actions: Optional[bool] = None
+    """the frozen policy samples its actions (seeded per episode); default: as the ψθ checkpoint
+    was trained (learned), else greedy"""
     seed: int = 0
     out: Optional[Path] = None
 
@@ -75,8 +77,10 @@ def main(args: Args) -> dict:
         if args.policy is None:
             raise ValueError(f"--source {args.source} needs --policy (the frozen single-keypoint policy)")
         policy_path = args.policy
+    learned = args.source == "learned"
+    sampled = args.sampled_actions if args.sampled_actions is not None else bool(ck.get("sampled_actions", False)) if learned else False
     targs = T.Args(env_id=args.env_id, policy=policy_path, handle_family=args.handle_family,
-                   object_cells=bool(ck.get("object_cells", False)) if args.source == "learned" else False)
+                   object_cells=bool(ck.get("object_cells", False)) if learned else False, sampled_actions=sampled)
     T._validate(targs)
     policy, meta = T.load_frozen_policy(targs)
     name = meta["keypoints"].split(":", 1)[1]
@@ -92,11 +96,11 @@ def main(args: Args) -> dict:
             provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
             env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
                                     handle_family=args.handle_family)
-            r = run_policy_episode(env, policy, args.seed + v)
+            r = T.policy_episode(env, policy, args.seed + v, sampled)
             env.close()
             res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
         results.append(res)
-    out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name,
+    out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name, "sampled_actions": sampled,
            "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
            "success_rate": float(np.mean([r["success"] for r in results])), "results": results}
     print(f"{args.env_id} {args.handle_family or ''} {args.source}: success {out['success_rate']:.3f} over {len(results)} held-out variations")

@@ -72,6 +72,9 @@ class Args:
     """batch (leave-one-out mean of the iteration), ema, or none"""
     object_cells: bool = False
     """restrict ψθ's softmax to the cells holding object pixels (segmentation); off = the paper"""
+    sampled_actions: bool = False
+    """the frozen policy samples its actions (seeded per episode) instead of taking the most
+    likely ones: for a policy whose greedy actions stall where sampling does not (the door's)"""
     eval_every: int = 25
     """iterations between held-out evaluations (greedy keypoint, one episode per test variation)"""
     eval_variations: int = 15
@@ -85,6 +88,7 @@ class Args:
 
 def run_path(args: Args) -> Path:
     name = args.env_id + (f"-{args.handle_family}" if args.handle_family else "") + ("-object_cells" if args.object_cells else "")
+    name += "-sampled_actions" if args.sampled_actions else ""
     return args.run_dir / name / f"seed{args.seed}"
 
 
@@ -126,9 +130,17 @@ def make_env(args: Args, provider: LearnedKeypoints, split: str, variation: int 
                            handle_family=args.handle_family)
 
 
-def run_episode(env, policy, provider: LearnedKeypoints, seed: int) -> dict:
+def policy_episode(env, policy, seed: int, sampled: bool) -> dict:
+    """One episode of the frozen policy: greedy actions, or actions sampled from a torch
+    stream seeded with the episode's seed (the same seed replays the same episode)."""
+    if sampled:
+        torch.manual_seed(seed)
+    return run_policy_episode(env, policy, seed, deterministic=not sampled)
+
+
+def run_episode(env, policy, provider: LearnedKeypoints, seed: int, sampled: bool = False) -> dict:
     """One episode with the frozen policy; the provider samples the keypoint at reset."""
-    r = run_policy_episode(env, policy, seed)
+    r = policy_episode(env, policy, seed, sampled)
     return {**r, "sample": provider.last}
 
 
@@ -138,7 +150,7 @@ def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int 
     results, samples = [], []
     for v in variations:
         env = make_env(args, provider, split="test", variation=v)
-        r = run_episode(env, policy, provider, seed=seed + v)
+        r = run_episode(env, policy, provider, seed=seed + v, sampled=args.sampled_actions)
         env.close()
         results.append({"variation": int(v), "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"],
                         "cell": int(r["sample"].cells[0, 0]), "on_object": bool(r["sample"].on_object[0, 0]),
@@ -258,7 +270,8 @@ def main(args: Args) -> Path:
     bar = tqdm(range(start, args.iterations), initial=start, total=args.iterations, desc=f"REINFORCE {title}")
     for it in bar:
         net.eval()
-        episodes = [run_episode(env, policy, provider, seed=args.seed * 1_000_003 + it * 1000 + e) for e in range(args.episodes_per_iteration)]
+        episodes = [run_episode(env, policy, provider, seed=args.seed * 1_000_003 + it * 1000 + e, sampled=args.sampled_actions)
+                    for e in range(args.episodes_per_iteration)]
         returns = torch.tensor([e["return"] for e in episodes], dtype=torch.float32)
         rgb = torch.cat([e["sample"].rgb for e in episodes])
         cells = torch.cat([e["sample"].cells for e in episodes])
@@ -295,7 +308,7 @@ def main(args: Args) -> Path:
     final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
     plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")
     torch.save({"net": net.state_dict(), "num_keypoints": 1, "env_id": args.env_id, "handle_family": args.handle_family,
-                "object_cells": args.object_cells,
+                "object_cells": args.object_cells, "sampled_actions": args.sampled_actions,
                 "policy": str(args.policy), "iterations": state["iteration"]}, out / "final.pt")
     write_json(out / "final.json", {"env_id": args.env_id, "handle_family": args.handle_family, "seed": args.seed,
                                     "policy": str(args.policy), "iterations": state["iteration"], "wall_s": state["wall_s"],

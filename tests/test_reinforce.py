@@ -15,6 +15,7 @@ import tac_maniskill  # noqa: F401
 from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet
 from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
 from tac_maniskill.reinforce.reinforce import ReturnBaseline, log_prob, make_optimizer, reinforce_loss
+from tac_maniskill.training import make_policy_env
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines"))
@@ -224,3 +225,27 @@ def test_door_object_cells_are_the_handle_not_the_door_leaf():
         assert bool(provider.last.on_object.all())
         assert (pts[0, 0] - handle).norm() < 0.2  # on the lever (config_a levers are < 20 cm)
     env.close()
+
+
+def test_sampled_policy_actions_are_seeded_per_episode(tmp_path, single_keypoint_policy):
+    """--sampled-actions: the frozen policy samples, and an episode's seed fixes its samples."""
+    from stable_baselines3 import PPO
+
+    policy = PPO.load(single_keypoint_policy, device="cpu")
+
+    def episode(sampled: bool) -> dict:
+        # a fresh env each time: a reset with the same seed gives the same observation, but
+        # some simulator state (not in the observation) carries over between the episodes of
+        # one env instance, so two episodes of one instance drift apart after ~10 steps
+        env = make_policy_env("TAC-BlockTumble-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:top_center_2")
+        try:
+            return T.policy_episode(env, policy, seed=5, sampled=sampled)
+        finally:
+            env.close()
+
+    a, b, greedy = episode(True), episode(True), episode(False)
+    assert a == b and a["return"] != greedy["return"]
+    assert T.run_path(T.Args(env_id="TAC-BlockTumble-v1", sampled_actions=True)).parent.name == "TAC-BlockTumble-v1-sampled_actions"
+    res = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth", policy=single_keypoint_policy,
+                                                          variations=1, sampled_actions=True))
+    assert res["sampled_actions"] is True
