@@ -234,9 +234,9 @@ def test_sampled_policy_actions_are_seeded_per_episode(tmp_path, single_keypoint
     policy = PPO.load(single_keypoint_policy, device="cpu")
 
     def episode(sampled: bool) -> dict:
-        # a fresh env each time: a reset with the same seed gives the same observation, but
-        # some simulator state (not in the observation) carries over between the episodes of
-        # one env instance, so two episodes of one instance drift apart after ~10 steps
+        # a fresh env each time: the first episode of an env instance and its later ones with
+        # the same seed part once the finger touches the block (PhysX keeps contact state
+        # between episodes that no reset clears)
         env = make_policy_env("TAC-BlockTumble-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:top_center_2")
         try:
             return T.policy_episode(env, policy, seed=5, sampled=sampled)

@@ -89,6 +89,22 @@ def test_same_seed_same_variation_and_rollout(env_id):
     assert len(specs) > 1
 
 
+def test_ee_contact_force_is_zero_after_reset_not_the_last_episodes():
+    """The contact list is the last physics step's: right after a reset it still holds the
+    previous episode's contacts, which must not reach the force controllers."""
+    env = make("TAC-BlockTumble-v1", split="test", variation=0, control_mode="pd_ee_delta_pose")
+    env.reset(seed=0)
+    down = torch.tensor([0, 0, -1, 0, 0, 0, -1], dtype=torch.float32)
+    for _ in range(10):  # press the closed fingers onto the table
+        env.step(down)
+    assert float(env.unwrapped.ee_contact_force().norm()) > 1.0
+    env.reset(seed=0)
+    assert float(env.unwrapped.ee_contact_force().norm()) == 0.0
+    env.step(down)  # after a step the force is the simulator's again (finite, read anew)
+    assert torch.isfinite(env.unwrapped.ee_contact_force()).all()
+    env.close()
+
+
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_variation_and_split_errors(env_id):
     with pytest.raises(ValueError, match="split"):

@@ -154,6 +154,7 @@ class TACBaseEnv(BaseEnv):
         return value
 
     def _after_simulation_step(self):
+        self._contacts_stale = None
         self._state_changed()
 
     def set_state_dict(self, state: dict, env_idx: torch.Tensor = None):
@@ -193,6 +194,14 @@ class TACBaseEnv(BaseEnv):
                 self.agent.reset(qpos)
             self._initialize_object(env_idx, options)
         self._prev_measures = None
+        # the simulator's contact list is the last physics step's: for an env just initialised
+        # it still holds the previous episode's final contacts, so its EE force reads as zero
+        # until it has been stepped
+        stale = getattr(self, "_contacts_stale", None)
+        if stale is None:
+            stale = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        stale[env_idx] = True
+        self._contacts_stale = stale
         self._state_changed()
 
     def _initialize_object(self, env_idx: torch.Tensor, options: dict) -> None:
@@ -201,8 +210,16 @@ class TACBaseEnv(BaseEnv):
     # ------------------------------------------------------------------ measures, evaluate, reward
     def ee_contact_force(self) -> torch.Tensor:
         """Net contact force on the fingers and hand (num_envs, 3), N, world frame: the force the
-        environment applies to the EE. Cached per physics state (do not modify the result)."""
-        return self._cached("ee_force", lambda: self.agent.robot.get_net_contact_forces(list(EE_CONTACT_LINKS)).sum(dim=1))
+        environment applies to the EE; zero for an env not stepped since its episode began (the
+        contact list would still be the previous episode's). Cached per physics state (do not
+        modify the result)."""
+
+        def compute():
+            force = self.agent.robot.get_net_contact_forces(list(EE_CONTACT_LINKS)).sum(dim=1)
+            stale = getattr(self, "_contacts_stale", None)
+            return force if stale is None else torch.where(stale[:, None], torch.zeros_like(force), force)
+
+        return self._cached("ee_force", compute)
 
     def _measures(self) -> dict[str, torch.Tensor]:
         """Per-env scalars the reward and success are computed from (each (num_envs,))."""
