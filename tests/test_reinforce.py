@@ -235,8 +235,8 @@ def test_sampled_policy_actions_are_seeded_per_episode(tmp_path, single_keypoint
 
     def episode(sampled: bool) -> dict:
         # a fresh env each time: the first episode of an env instance and its later ones with
-        # the same seed part once the finger touches the block (PhysX keeps contact state
-        # between episodes that no reset clears)
+        # the same seed part once the finger touches the block (simulator state that a reset
+        # does not restore; the observations at reset are equal)
         env = make_policy_env("TAC-BlockTumble-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:top_center_2")
         try:
             return T.policy_episode(env, policy, seed=5, sampled=sampled)
