@@ -11,13 +11,17 @@ script's keypoint provider and the task's priority levels). The episodes that su
 demonstrations: the policy head is fitted by maximum likelihood to the script's controller
 choices (per level of the MultiDiscrete action), the value head to the demonstrations'
 discounted returns (the task's PPO gamma). A memoryless policy cannot copy the script exactly
-(the script's phases and its round-robin chunks of a longer plan are hidden state), which is
-why the result is a start for PPO, not the end.
+(the script's phases and its round-robin chunks of a longer plan are hidden state), and a
+clone drifts into states the script never visits; ``--dagger-rounds k`` runs DAgger (Ross et
+al. 2011) after the first fit: the clone, sampling its actions, runs ``--dagger-episodes`` train
+episodes while the script (its phase machine following the clone's states) labels every step,
+and the policy is refit on all labels so far.
 
 Writes the SB3 ``.zip`` (load it with ``PPO.load`` or pass it to ``train_ppo --init-from``) and
-``<out>.json``: demonstrations kept, action accuracy on held-out demonstration steps and the
-held-out success of the cloned policy (greedy and sampled). Demonstrations are cached in
-``<out>.demos.npz`` (reused when the arguments match). TensorBoard logs under ``<out>.tb/``.
+``<out>.json``: demonstrations kept, action accuracy on held-out demonstration steps, per
+DAgger round the clone's success while collecting, and the held-out test success of the final
+policy (greedy and sampled). The scripted demonstrations are cached in ``<out>.demos.npz``
+(reused when the arguments match; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
 """
 
 from __future__ import annotations
@@ -55,6 +59,10 @@ class Args:
     learning_rate: float = 1e-3
     holdout: float = 0.1
     """fraction of the demonstration episodes kept out of fitting to measure action accuracy"""
+    dagger_rounds: int = 0
+    """DAgger rounds after the first fit (0: plain behaviour cloning)"""
+    dagger_episodes: int = 40
+    """train episodes per DAgger round (variations after the demonstrations', wrapping around)"""
     eval_variations: int = 15
     """held-out test variations the cloned policy is evaluated on (0: no evaluation)"""
     seed: int = 0
@@ -64,7 +72,9 @@ class Args:
 def _check(args: Args) -> None:
     if args.env_id not in TASK_OF_ENV:
         raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
-    for name in ("episodes", "epochs", "batch_size"):
+    if args.dagger_rounds < 0:
+        raise ValueError(f"--dagger-rounds {args.dagger_rounds}: must be >= 0")
+    for name in ("episodes", "epochs", "batch_size", "dagger_episodes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)}: must be >= 1")
     if not 0.0 <= args.holdout < 1.0:
@@ -85,29 +95,54 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def collect_demos(args: Args, keypoints: str, levels: int) -> dict:
-    """Scripted episodes on train variations; ``{"obs", "actions", "returns", "episode"}`` of
-    the successful ones plus per-episode records."""
+def labelled_episodes(args: Args, keypoints: str, levels: int, variations, desc: str, actor=None, keep_failures: bool = False,
+                      first_episode: int = 0) -> dict:
+    """Episodes on train ``variations`` with the script labelling every step (executing its own
+    choice, or ``actor``'s: DAgger); ``{"obs", "actions", "returns", "episode"}`` of the kept
+    episodes (successful ones unless ``keep_failures``), numbered from ``first_episode``, and
+    per-episode ``records``."""
     script_cls, _ = script_for(ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
     obs, actions, returns, episode, records = [], [], [], [], []
-    for v in tqdm(range(args.episodes), desc=f"demos {args.env_id}"):
+    for v in tqdm(list(variations), desc=desc):
         env = make_policy_env(args.env_id, METHOD, split="train", variation=v, keypoints=keypoints, priority_levels=levels)
         steps: list = []
-        r = run_episode(env.env, script, seed=args.seed + v, record=steps)
+        r = run_episode(env.env, script, seed=args.seed + v, record=steps, actor=actor)
         env.close()
-        records.append({"variation": v, "success": r["success"], "steps": r["steps"]})
-        if not r["success"]:
+        records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]})
+        if not (r["success"] or keep_failures):
             continue
         obs.append(np.stack([SB3Env._unbatch(o) for o, _, _ in steps]).astype(np.float32))
         actions.append(np.asarray([a for _, a, _ in steps], dtype=np.int64))
         returns.append(discounted_returns(np.asarray([rw for _, _, rw in steps]), gamma))
-        episode.append(np.full(len(steps), len(obs) - 1))
+        episode.append(np.full(len(steps), first_episode + len(obs) - 1))
     if not obs:
-        raise RuntimeError(f"no scripted episode succeeded on train variations 0..{args.episodes - 1}: nothing to clone")
+        raise RuntimeError(f"no scripted episode succeeded on train variations {list(variations)}: nothing to clone")
     return {"obs": np.concatenate(obs), "actions": np.concatenate(actions), "returns": np.concatenate(returns),
             "episode": np.concatenate(episode), "records": records}
+
+
+def collect_demos(args: Args, keypoints: str, levels: int) -> dict:
+    """The script's own successful episodes on train variations 0..episodes-1."""
+    return labelled_episodes(args, keypoints, levels, range(args.episodes), f"demos {args.env_id}")
+
+
+def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: int, data: dict, num_train: int) -> tuple[dict, float]:
+    """One DAgger round: the policy (sampling, seeded) acts, the script labels; returns the
+    aggregated data and the policy's success rate over the round's episodes."""
+    start = args.episodes + round_index * args.dagger_episodes
+    variations = [(start + i) % num_train for i in range(args.dagger_episodes)]
+    torch.manual_seed(args.seed * 1000 + round_index)
+
+    def actor(obs):
+        return model.predict(SB3Env._unbatch(obs), deterministic=False)[0]
+
+    new = labelled_episodes(args, keypoints, levels, variations, f"DAgger round {round_index + 1}", actor=actor, keep_failures=True,
+                            first_episode=int(data["episode"].max()) + 1)
+    merged = {k: np.concatenate([data[k], new[k]]) for k in ("obs", "actions", "returns", "episode")}
+    merged["records"] = data["records"] + new["records"]
+    return merged, float(np.mean([r["success"] for r in new["records"]]))
 
 
 def _demo_key(args: Args, keypoints: str, levels: int) -> str:
@@ -131,16 +166,16 @@ def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
     return demos
 
 
-def fit(model, demos: dict, args: Args) -> dict:
+def fit(model, demos: dict, args: Args, tag: str = "bc") -> dict:
     """Maximum likelihood on the demonstrations' actions, MSE on their returns; returns the
     held-out action accuracy (all levels right, and per level)."""
     from torch.utils.tensorboard import SummaryWriter
 
     policy = model.policy
     rng = np.random.default_rng(args.seed)
+    # an episode's held-out draw depends on its number only, so it stays out in every refit
     n_ep = int(demos["episode"].max()) + 1
-    held = set(rng.permutation(n_ep)[: int(round(args.holdout * n_ep))].tolist()) if n_ep > 1 else set()
-    is_held = np.isin(demos["episode"], list(held))
+    is_held = (np.random.default_rng(args.seed + 1).random(n_ep) < args.holdout)[demos["episode"]] if n_ep > 1 else np.zeros(len(demos["episode"]), bool)
     obs = torch.as_tensor(demos["obs"])
     act = torch.as_tensor(demos["actions"])
     ret = torch.as_tensor(demos["returns"])
@@ -160,8 +195,8 @@ def fit(model, demos: dict, args: Args) -> dict:
             if step == 0:
                 initial_nll = pi_loss.item()
             step += 1
-        writer.add_scalar("bc/nll", pi_loss.item(), epoch)
-        writer.add_scalar("bc/value_mse", v_loss.item(), epoch)
+        writer.add_scalar(f"{tag}/nll", pi_loss.item(), epoch)
+        writer.add_scalar(f"{tag}/value_mse", v_loss.item(), epoch)
     policy.set_training_mode(False)
     writer.close()
     stats = {"train_steps": int(len(train_idx)), "heldout_steps": int(is_held.sum()), "initial_nll": round(initial_nll, 4),
@@ -190,12 +225,21 @@ def main(args: Args) -> dict:
     env = DummyVecEnv([lambda: make_policy_env(args.env_id, METHOD, split="train", variation=0, keypoints=keypoints, priority_levels=levels)])
     model = PPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
     stats = fit(model, demos, args)
+    n_demos, n_tried, demo_steps = int(demos["episode"].max()) + 1, len(demos["records"]), int(len(demos["actions"]))
+    dagger = []
+    if args.dagger_rounds:
+        num_train = len(env.envs[0].unwrapped.specs)
+        for r in range(args.dagger_rounds):
+            demos, success = dagger_round(model, args, keypoints, levels, r, demos, num_train)
+            stats = fit(model, demos, args, tag=f"dagger{r + 1}")
+            dagger.append({"round": r + 1, "policy_success": success, "labelled_steps": int(len(demos["actions"])),
+                           "heldout_accuracy": stats.get("heldout_accuracy")})
+            print(f"DAgger round {r + 1}: the policy succeeded in {success:.2f} of its episodes; {len(demos['actions'])} labelled steps")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)
     env.close()
     out = {"env_id": args.env_id, "method": METHOD, "keypoints": keypoints, "priority_levels": levels,
-           "demos_kept": int(demos["episode"].max()) + 1, "demos_tried": len(demos["records"]),
-           "demo_steps": int(len(demos["actions"])), **stats, "collect_s": round(t_demos, 1),
+           "demos_kept": n_demos, "demos_tried": n_tried, "demo_steps": demo_steps, **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
            "wall_s": round(time.time() - t0, 1), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}}
     if args.eval_variations > 0:
         kw = dict(keypoints=keypoints, seed=args.seed, priority_levels=levels, progress=True)

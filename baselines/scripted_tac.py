@@ -41,7 +41,7 @@ import json
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 import gymnasium as gym
 import numpy as np
@@ -273,11 +273,13 @@ def chunk_plan(names: tuple[str, ...], levels: int, step: int) -> tuple[str, ...
 
 
 def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path] = None,
-                record: Optional[list] = None) -> dict:
+                record: Optional[list] = None, actor: Optional[Callable] = None) -> dict:
     """One closed-loop episode; returns success, policy and control steps, last phase. The
     script's plan is cut to the wrapper's priority levels (:func:`chunk_plan`). ``record``: a
-    list that gets one ``(observation, action indices, reward)`` per policy step (the wrapper's
-    batched observation; e.g. demonstrations for behaviour cloning)."""
+    list that gets one ``(observation, the script's action indices, reward)`` per policy step
+    (the wrapper's batched observation; demonstrations for behaviour cloning). ``actor``:
+    ``actor(observation) -> action indices`` is executed instead of the script's choice, which
+    then only labels the step (DAgger); the script's phases still follow the state."""
     obs, info = env.reset(seed=seed)
     script.reset()
     frames = []
@@ -289,7 +291,7 @@ def run_episode(env: TACWrapper, script: Script, seed: int, video: Optional[Path
         names = chunk_plan(tuple(script.act(_View(env, info))), levels, steps)
         names = names + ("none",) * (levels - len(names))
         action = env.controllers.indices(names)
-        next_obs, reward, terminated, truncated, info = env.step(action)
+        next_obs, reward, terminated, truncated, info = env.step(action if actor is None else actor(obs))
         if record is not None:
             record.append((obs, action, float(reward.reshape(-1)[0])))
         obs = next_obs

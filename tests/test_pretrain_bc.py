@@ -76,3 +76,26 @@ def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
         train_ppo.main(train_ppo.Args(**{**ppo_args, "method": "ee_space"}))
     with pytest.raises(FileNotFoundError, match="--init-from"):
         train_ppo.main(train_ppo.Args(**{**ppo_args, "init_from": tmp_path / "missing.zip", "force": True}))
+
+
+def test_dagger_labels_the_clones_own_states(tmp_path, monkeypatch):
+    """DAgger: the clone acts, the script labels each visited state; the refit sees both."""
+    seen = []
+    real = pretrain_bc.labelled_episodes
+
+    def spy(*a, **k):
+        out = real(*a, **k)
+        seen.append((k.get("actor") is not None, out))
+        return out
+
+    monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
+    out = pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", episodes=2, epochs=20, dagger_rounds=1, dagger_episodes=2,
+                                            eval_variations=0, out=tmp_path / "d.zip"))
+    assert [actor for actor, _ in seen] == [False, True]
+    script_part, dagger_part = seen[0][1], seen[1][1]
+    assert len(dagger_part["records"]) == 2  # failures are kept too: their labels matter most
+    assert [r["variation"] for r in dagger_part["records"]] == [2, 3]  # after the demonstrations' variations
+    assert dagger_part["episode"].min() == script_part["episode"].max() + 1
+    (r1,) = out["dagger"]
+    assert r1["labelled_steps"] == len(script_part["actions"]) + len(dagger_part["actions"])
+    assert 0.0 <= r1["policy_success"] <= 1.0 and out["demo_steps"] == len(script_part["actions"])
