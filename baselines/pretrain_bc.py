@@ -66,6 +66,8 @@ class Args:
     eval_variations: int = 15
     """held-out test variations the cloned policy is evaluated on (0: no evaluation)"""
     seed: int = 0
+    threads: int = 1
+    """torch intra-op threads (the MLP is small; more only contend with the simulator)"""
     out: Path = Path("runs/bc/policy.zip")
 
 
@@ -74,7 +76,7 @@ def _check(args: Args) -> None:
         raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
     if args.dagger_rounds < 0:
         raise ValueError(f"--dagger-rounds {args.dagger_rounds}: must be >= 0")
-    for name in ("episodes", "epochs", "batch_size", "dagger_episodes"):
+    for name in ("episodes", "epochs", "batch_size", "dagger_episodes", "threads"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)}: must be >= 1")
     if not 0.0 <= args.holdout < 1.0:
@@ -218,6 +220,7 @@ def main(args: Args) -> dict:
 
     _, keypoints = script_for(ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint))
     levels = args.priority_levels or PRIORITY_LEVELS[args.env_id]
+    torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     t0 = time.time()
     demos = load_or_collect(args, keypoints, levels)
