@@ -78,7 +78,9 @@ def main(args: Args) -> dict:
             raise ValueError(f"--source {args.source} needs --policy (the frozen single-keypoint policy)")
         policy_path = args.policy
     learned = args.source == "learned"
-    sampled = args.sampled_actions if args.sampled_actions is not None else bool(ck.get("sampled_actions", False)) if learned else False
+    sampled = args.sampled_actions
+    if sampled is None:  # as the ψθ checkpoint was trained; greedy for the other sources
+        sampled = bool(ck.get("sampled_actions", False)) if learned else False
     targs = T.Args(env_id=args.env_id, policy=policy_path, handle_family=args.handle_family,
                    object_cells=bool(ck.get("object_cells", False)) if learned else False, sampled_actions=sampled)
     T._validate(targs)

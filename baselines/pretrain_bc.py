@@ -204,8 +204,7 @@ def fit(model, demos: dict, args: Args, tag: str = "bc") -> dict:
     stats = {"train_steps": int(len(train_idx)), "heldout_steps": int(is_held.sum()), "initial_nll": round(initial_nll, 4),
              "final_nll": round(pi_loss.item(), 4)}
     if is_held.any():
-        with torch.no_grad():
-            pred = torch.as_tensor(np.stack([policy.predict(o, deterministic=True)[0] for o in demos["obs"][is_held]]))
+        pred = torch.as_tensor(policy.predict(demos["obs"][is_held], deterministic=True)[0])  # one batched forward pass
         right = pred.reshape(act[is_held].shape) == act[is_held]
         stats["heldout_accuracy"] = float(right.all(dim=-1).float().mean()) if right.ndim > 1 else float(right.float().mean())
         if right.ndim > 1:

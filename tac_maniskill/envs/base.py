@@ -140,6 +140,8 @@ class TACBaseEnv(BaseEnv):
     # the EE contact force from the contact list in Python, which costs as much as a fifth of a
     # control step.
     _state_version = 0
+    #: (num_envs,) bool, envs initialised since the last physics step (None: none of them)
+    _contacts_stale: torch.Tensor | None = None
 
     def _state_changed(self) -> None:
         self._state_version += 1
@@ -197,11 +199,9 @@ class TACBaseEnv(BaseEnv):
         # the simulator's contact list is the last physics step's: for an env just initialised
         # it still holds the previous episode's final contacts, so its EE force reads as zero
         # until it has been stepped
-        stale = getattr(self, "_contacts_stale", None)
-        if stale is None:
-            stale = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
-        stale[env_idx] = True
-        self._contacts_stale = stale
+        if self._contacts_stale is None:
+            self._contacts_stale = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        self._contacts_stale[env_idx] = True
         self._state_changed()
 
     def _initialize_object(self, env_idx: torch.Tensor, options: dict) -> None:
@@ -216,7 +216,7 @@ class TACBaseEnv(BaseEnv):
 
         def compute():
             force = self.agent.robot.get_net_contact_forces(list(EE_CONTACT_LINKS)).sum(dim=1)
-            stale = getattr(self, "_contacts_stale", None)
+            stale = self._contacts_stale
             return force if stale is None else torch.where(stale[:, None], torch.zeros_like(force), force)
 
         return self._cached("ee_force", compute)
