@@ -1,6 +1,6 @@
 """Gather training runs into the results table, a JSON summary and learning curves.
 
-    python baselines/report.py --run-dir runs --out results
+    python baselines/report.py --run-dir runs runs/from_bc --out results/ppo
 
 Reads every finished ``<run-dir>/<env id>/<method>/seed<k>/eval.json`` (held-out success vs env
 steps, written by ``train_ppo.py``); the final success of a run is its last evaluation. Writes
@@ -8,13 +8,16 @@ steps, written by ``train_ppo.py``); the final success of a run is its last eval
 (``{env id: {method: {mean, std, seeds, env_steps}}}``) and ``<out>/curves_<env id>.png``
 (success vs env steps, mean ± std over seeds, every method). TAC Keypoints and Keypoints+Axes
 rows are the runs with descriptor keypoints (the paper's setting); runs with ground-truth
-keypoints are reported as their own rows, ``<method>-ground_truth``.
+keypoints are reported as their own rows, ``<method>-ground_truth``, and so are runs that
+started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone of the
+scripted plan): ``<method>-init``. The histories copied to ``<out>/runs/`` by earlier reports
+are kept in the table (``--no-keep-committed`` reports only what is under ``--run-dir``).
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -32,41 +35,63 @@ PAPER = {
 
 @dataclass
 class Args:
-    run_dir: Path = Path("runs")
+    run_dir: list[Path] = field(default_factory=lambda: [Path("runs")])
+    """folders of ``train_ppo`` runs (``<dir>/<env id>/<label>/seed<k>/``); several may be given"""
     out: Path = Path("results")
     sampled_dir: Path | None = Path("results/ppo/sampled")
     """``<env id>/<label>/seed<k>.json`` from ``evaluate.py --no-deterministic`` on a run's
     final.zip: its sampled-action success, for runs whose own evaluations predate
     ``--eval-sampled``"""
+    keep_committed: bool = True
+    """also report the histories already copied to ``<out>/runs/`` by an earlier report (runs
+    whose folders are gone, e.g. from an earlier session); a finished run found under
+    --run-dir replaces its copy"""
 
 
-def load_runs(run_dir: Path, out: Path | None = None, sampled_dir: Path | None = None) -> dict:
-    """Finished runs' evaluation histories by env id and method; with ``out``, each is also
-    copied to ``<out>/runs/<env id>/<method>/seed<k>.json`` so the results can be committed
-    without the run folders (checkpoints, TensorBoard logs). A run whose last evaluation has no
-    ``success_rate_sampled`` takes it from ``sampled_dir`` when an evaluation of its final
-    policy with sampled actions is there (the entry then says ``"sampled_from"``)."""
-    runs: dict = {}
+def _finished_histories(run_dir: Path) -> dict:
+    """``{(env id, label, "seed<k>"): evaluations}`` of the finished runs under ``run_dir``."""
+    found = {}
     for path in sorted(run_dir.glob("*/*/seed*/eval.json")):
         env_id, method, seed = path.parts[-4], path.parts[-3], path.parts[-2]
         state_file = path.parent / "state.json"
         finished = state_file.exists() and json.loads(state_file.read_text()).get("finished", False)
         evals = json.loads(path.read_text())
+        if env_id in ENV_IDS and evals and finished:
+            found[env_id, method, seed] = evals
+    return found
+
+
+def load_runs(run_dirs: Path | list[Path], out: Path | None = None, sampled_dir: Path | None = None, keep_committed: bool = True) -> dict:
+    """Finished runs' evaluation histories by env id and method; with ``out``, each is also
+    copied to ``<out>/runs/<env id>/<method>/seed<k>.json`` so the results can be committed
+    without the run folders (checkpoints, TensorBoard logs), and (``keep_committed``) the
+    copies already there are reported too. A run whose last evaluation has no
+    ``success_rate_sampled`` takes it from ``sampled_dir`` when an evaluation of its final
+    policy with sampled actions is there (the entry then says ``"sampled_from"``)."""
+    histories: dict = {}
+    if out is not None and keep_committed:
+        for path in sorted((out / "runs").glob("*/*/seed*.json")):
+            histories[path.parts[-3], path.parts[-2], path.stem] = json.loads(path.read_text())
+    for run_dir in [run_dirs] if isinstance(run_dirs, Path) else run_dirs:
+        histories.update(_finished_histories(run_dir))
+    runs: dict = {}
+    for (env_id, method, seed), evals in sorted(histories.items()):
         try:
             parse_method_label(method)
         except ValueError:
             continue
-        if env_id in ENV_IDS and evals and finished:
-            extra = sampled_dir / env_id / method / f"{seed}.json" if sampled_dir is not None else None
-            if "success_rate_sampled" not in evals[-1] and extra is not None and extra.exists():
-                res = json.loads(extra.read_text())
-                if res.get("deterministic") is False:
-                    evals[-1] = {**evals[-1], "success_rate_sampled": res["success_rate"], "sampled_from": str(extra)}
-            runs.setdefault(env_id, {}).setdefault(method, []).append(evals)
-            if out is not None:
-                dest = out / "runs" / env_id / method / f"{seed}.json"
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                dest.write_text(json.dumps(evals, indent=2) + "\n")
+        if env_id not in ENV_IDS or not evals:
+            continue
+        extra = sampled_dir / env_id / method / f"{seed}.json" if sampled_dir is not None else None
+        if "success_rate_sampled" not in evals[-1] and extra is not None and extra.exists():
+            res = json.loads(extra.read_text())
+            if res.get("deterministic") is False:
+                evals[-1] = {**evals[-1], "success_rate_sampled": res["success_rate"], "sampled_from": str(extra)}
+        runs.setdefault(env_id, {}).setdefault(method, []).append(evals)
+        if out is not None:
+            dest = out / "runs" / env_id / method / f"{seed}.json"
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            dest.write_text(json.dumps(evals, indent=2) + "\n")
     return runs
 
 
@@ -136,9 +161,11 @@ def plot_curves(runs: dict, out: Path) -> list[Path]:
 
 
 def main(args: Args) -> dict:
-    runs = load_runs(args.run_dir, args.out, args.sampled_dir)
+    run_dirs = [args.run_dir] if isinstance(args.run_dir, Path) else list(args.run_dir)
+    runs = load_runs(run_dirs, args.out, args.sampled_dir, args.keep_committed)
     if not runs:
-        raise FileNotFoundError(f"no finished runs with eval.json under {args.run_dir}")
+        raise FileNotFoundError(f"no finished runs with eval.json under {[str(d) for d in run_dirs]}"
+                                + (f" and none in {args.out / 'runs'}" if args.keep_committed else ""))
     args.out.mkdir(parents=True, exist_ok=True)
     summary = summarise(runs)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

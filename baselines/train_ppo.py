@@ -72,6 +72,9 @@ class Args:
     priority_levels: Optional[int] = None
     """TAC methods: controllers composed per step; default the task's (training.PRIORITY_LEVELS)"""
     ent_coef: Optional[float] = None
+    """entropy bonus; default the paper's (Table III: 0.01)"""
+    learning_rate: Optional[float] = None
+    """Adam step size; default the paper's (Table III: 2.5e-4)"""
     rollout_envs: int = 0
     """0 (default): each env process collects n_steps per PPO update (an update every
     n_steps x num_envs samples); k >= 1: an update sees n_steps x k samples however many env
@@ -93,11 +96,12 @@ class Args:
     init_from: Optional[Path] = None
     """start a new run from this SB3 .zip's policy and value weights (e.g. a behaviour-cloned
     policy, baselines/pretrain_bc.py) instead of a random initialisation; its observation and
-    action spaces must be this run's. The run is evaluated once before training (0 steps)"""
+    action spaces must be this run's. The run is evaluated once before training (0 steps) and
+    filed as ``<label>-init`` (pass the same --init-from with --resume)"""
 
 
 def run_path(args: Args) -> Path:
-    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize)
+    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize, init=args.init_from is not None)
     return args.run_dir / args.env_id / label / f"seed{args.seed}"
 
 
@@ -115,6 +119,10 @@ def _validate(args: Args) -> int:
         raise ValueError(f"num_envs={args.num_envs} must be >= 1")
     if args.torch_threads < 1:
         raise ValueError(f"torch_threads={args.torch_threads} must be >= 1")
+    if args.learning_rate is not None and args.learning_rate <= 0:
+        raise ValueError(f"learning_rate={args.learning_rate} must be positive")
+    if args.ent_coef is not None and args.ent_coef < 0:
+        raise ValueError(f"ent_coef={args.ent_coef} must be >= 0")
     if args.rollout_envs < 0:
         raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
     if args.checkpoint_every <= 0 or args.eval_every <= 0:
@@ -279,7 +287,7 @@ def _train(args: Args) -> Path:
         model = PPO(
             "MlpPolicy", venv, policy_kwargs=policy_kwargs, n_steps=n_steps, batch_size=max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
             gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
-            vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=hp.learning_rate, seed=args.seed,
+            vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=args.learning_rate if args.learning_rate is not None else hp.learning_rate, seed=args.seed,
             tensorboard_log=str(out / "tb"), device=args.device, verbose=0,
         )
         if args.init_from is not None:

@@ -16,7 +16,7 @@ Episodes last ``EPISODE_POLICY_STEPS`` policy steps (the paper: 120, door 240); 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple
 
 import gymnasium as gym
 import numpy as np
@@ -44,12 +44,13 @@ DEFAULT_KEYPOINTS = "descriptor"
 
 
 def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | None = None, priority_levels: int | None = None,
-                 normalize: bool = False) -> str:
+                 normalize: bool = False, init: bool = False) -> str:
     """The name a run is filed and reported under: the method, with ``-<provider>`` appended
     when a keypoint method uses another provider than the default (e.g.
     ``tac_keypoints_axes-ground_truth``), ``-L<n>`` when a TAC method composes another number
-    of priority levels than the task's default (:data:`PRIORITY_LEVELS`) and ``-norm`` when
-    PPO normalised observations and rewards (``train_ppo --normalize``)."""
+    of priority levels than the task's default (:data:`PRIORITY_LEVELS`), ``-norm`` when
+    PPO normalised observations and rewards (``train_ppo --normalize``) and ``-init`` when PPO
+    started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone)."""
     check_method(method)
     label = method
     if method in KEYPOINT_METHODS and keypoints != DEFAULT_KEYPOINTS:
@@ -58,17 +59,28 @@ def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | 
         label += f"-L{priority_levels}"
     if normalize:
         label += "-norm"
+    if init:
+        label += "-init"
     return label
 
 
-def parse_method_label(label: str) -> tuple[str, str, int | None, bool]:
-    """Inverse of :func:`method_label`: ``(method, keypoints, priority_levels or None for the
-    task default, normalize)``; ValueError for an unknown label."""
+class MethodLabel(NamedTuple):
+    method: str
+    keypoints: str
+    priority_levels: int | None  #: None: the task's default
+    normalize: bool
+    init: bool
+
+
+def parse_method_label(label: str) -> MethodLabel:
+    """Inverse of :func:`method_label`; ValueError for an unknown label."""
     method, *parts = label.split("-")
     check_method(method)
-    normalize = bool(parts) and parts[-1] == "norm"
-    if normalize:
-        parts.pop()
+    flags = {}
+    for flag in ("init", "norm"):  # the reverse of the order method_label appends them in
+        flags[flag] = bool(parts) and parts[-1] == flag
+        if flags[flag]:
+            parts.pop()
     levels = None
     if parts and parts[-1][:1] == "L" and parts[-1][1:].isdigit():
         levels = int(parts.pop()[1:])
@@ -77,7 +89,8 @@ def parse_method_label(label: str) -> tuple[str, str, int | None, bool]:
     keypoints = "-".join(parts)
     if keypoints and method not in KEYPOINT_METHODS:
         raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
-    return method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels, normalize
+    return MethodLabel(method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels,
+                       flags["norm"], flags["init"])
 
 
 @dataclass(frozen=True)

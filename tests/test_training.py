@@ -96,6 +96,14 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results", sampled_dir=tmp_path / "sampled"))
     assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"]["mean"] == 0.25
     assert (tmp_path / "results" / "curves_TAC-ButtonPress-v1.png").stat().st_size > 1000
+    # the copies under results/runs keep a run in the table once its folder is gone
+    import shutil
+
+    shutil.rmtree(tmp_path / "TAC-ButtonPress-v1")
+    summary = report.main(report.Args(run_dir=[tmp_path / "nothing_here"], out=tmp_path / "results", sampled_dir=None))
+    assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"]["mean"] == 0.25
+    with pytest.raises(FileNotFoundError, match="no finished runs"):
+        report.main(report.Args(run_dir=[tmp_path / "nothing_here"], out=tmp_path / "results", keep_committed=False))
 
 
 def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
@@ -135,19 +143,24 @@ def test_method_labels_file_ground_truth_runs_apart():
     assert method_label("tac_keypoints_axes") == "tac_keypoints_axes"
     assert method_label("tac_keypoints_axes", "ground_truth") == "tac_keypoints_axes-ground_truth"
     assert method_label("tac_manual", "ground_truth") == "tac_manual" == method_label("tac_manual", "descriptor")
-    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False)
-    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False)
-    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False)
+    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False, False)
+    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False, False)
+    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False, False)
     label = method_label("tac_keypoints_axes", "ground_truth:top_center_2", "TAC-BlockTumble-v1", 1)
     assert label == "tac_keypoints_axes-ground_truth:top_center_2-L1"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False, False)
     label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True)
     assert label == "tac_keypoints_axes-ground_truth-L1-norm"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True)
-    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False)
+    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True, False)
     assert method_label("tac_manual", env_id="TAC-BlockTumble-v1", priority_levels=2) == "tac_manual"  # the block's default
+    label = method_label("tac_keypoints_axes", "ground_truth:handle_top", init=True)
+    assert label == "tac_keypoints_axes-ground_truth:handle_top-init"
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:handle_top", None, False, True)
+    assert parse_method_label("tac_manual-init").init and not parse_method_label("tac_manual-init").normalize
     with pytest.raises(ValueError, match="unknown method 'sac'"):
         parse_method_label("sac")
     with pytest.raises(ValueError, match="only"):
         parse_method_label("ee_space-descriptor")
     assert train_ppo.run_path(train_ppo.Args(method="tac_keypoints", keypoints="ground_truth")).parts[-2] == "tac_keypoints-ground_truth"
+    assert train_ppo.run_path(train_ppo.Args(method="tac_manual", init_from=Path("bc.zip"))).parts[-2] == "tac_manual-init"
