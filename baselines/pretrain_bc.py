@@ -20,7 +20,7 @@ and the policy is refit on all labels so far.
 Writes the SB3 ``.zip`` (load it with ``PPO.load`` or pass it to ``train_ppo --init-from``) and
 ``<out>.json``: demonstrations kept, action accuracy on held-out demonstration steps, per
 DAgger round the clone's success while collecting, and the held-out test success of the final
-policy (greedy and sampled). The scripted demonstrations are cached in ``<out>.demos.npz``
+policy (greedy and sampled; ``--eval-keypoints descriptor`` evaluates it with descriptor keypoints). The scripted demonstrations are cached in ``<out>.demos.npz``
 (reused when the arguments match; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
 """
 
@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from scripted_tac import TASK_OF_ENV, Args as ScriptArgs, run_episode, script_for
-from tac_maniskill.training import PAPER_PPO, PRIORITY_LEVELS, evaluate_policy, make_policy_env, write_json
+from tac_maniskill.training import PAPER_PPO, PRIORITY_LEVELS, check_keypoints, evaluate_policy, make_policy_env, write_json
 from tac_maniskill.wrapper import SB3Env
 
 METHOD = "tac_keypoints_axes"  # the scripts plan over the Keypoints+Axes set
@@ -65,6 +65,9 @@ class Args:
     """train episodes per DAgger round (variations after the demonstrations', wrapping around)"""
     eval_variations: int = 15
     """held-out test variations the cloned policy is evaluated on (0: no evaluation)"""
+    eval_keypoints: Optional[str] = None
+    """keypoint provider of that evaluation (e.g. ``descriptor``, what a tac_keypoints_axes
+    policy is trained and reported with); default: the script's own (ground truth)"""
     seed: int = 0
     threads: int = 1
     """torch intra-op threads (the MLP is small; more only contend with the simulator)"""
@@ -83,6 +86,8 @@ def _check(args: Args) -> None:
         raise ValueError(f"--holdout {args.holdout}: allowed 0 <= holdout < 1")
     if args.learning_rate <= 0:
         raise ValueError(f"--learning-rate {args.learning_rate}: must be positive")
+    if args.eval_keypoints is not None:
+        check_keypoints(args.eval_keypoints, "--eval-keypoints")
     if args.out.suffix != ".zip":
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
@@ -244,7 +249,8 @@ def main(args: Args) -> dict:
            "demos_kept": n_demos, "demos_tried": n_tried, "demo_steps": demo_steps, **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
            "wall_s": round(time.time() - t0, 1), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}}
     if args.eval_variations > 0:
-        kw = dict(keypoints=keypoints, seed=args.seed, priority_levels=levels, progress=True)
+        out["eval_keypoints"] = args.eval_keypoints or keypoints
+        kw = dict(keypoints=out["eval_keypoints"], seed=args.seed, priority_levels=levels, progress=True)
         out["success_rate"] = evaluate_policy(model, args.env_id, METHOD, range(args.eval_variations), **kw)["success_rate"]
         torch.manual_seed(args.seed)
         out["success_rate_sampled"] = evaluate_policy(model, args.env_id, METHOD, range(args.eval_variations), deterministic=False, **kw)["success_rate"]

@@ -32,6 +32,7 @@ from tac_maniskill.training import (
     HOLD_STEPS,
     PAPER_PPO,
     check_env_id,
+    check_keypoints,
     check_method,
     env_factory,
     evaluate_policy,
@@ -111,8 +112,7 @@ def _validate(args: Args) -> int:
     total = args.total_steps if args.total_steps is not None else DEFAULT_BUDGET[args.env_id]
     if total <= 0:
         raise ValueError(f"total_steps={total} must be positive")
-    if not (args.keypoints in ("descriptor", "ground_truth") or args.keypoints.startswith("ground_truth:")):
-        raise ValueError(f"keypoints={args.keypoints!r}: allowed 'descriptor', 'ground_truth' or 'ground_truth:<name>[,<name>...]'")
+    check_keypoints(args.keypoints)
     if args.priority_levels is not None and args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:

@@ -139,6 +139,12 @@ def check_method(method: str) -> None:
         raise ValueError(f"unknown method {method!r}; allowed {list(METHODS)}")
 
 
+def check_keypoints(keypoints: str, what: str = "keypoints") -> None:
+    """A keypoint provider spec a policy env takes (``what`` names the argument in the error)."""
+    if not (keypoints in ("descriptor", "ground_truth") or keypoints.startswith("ground_truth:")):
+        raise ValueError(f"{what}={keypoints!r}: allowed 'descriptor', 'ground_truth' or 'ground_truth:<name>[,<name>...]'")
+
+
 class HoldAction(gym.Wrapper):
     """Repeat each (continuous) action for ``hold_steps`` env steps, summing rewards."""
 

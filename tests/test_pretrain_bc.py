@@ -31,6 +31,8 @@ def test_bad_arguments(tmp_path):
         pretrain_bc.main(pretrain_bc.Args(holdout=1.0, out=tmp_path / "p.zip"))
     with pytest.raises(ValueError, match="--single-keypoint: allowed only for"):
         pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", single_keypoint=True, out=tmp_path / "p.zip"))
+    with pytest.raises(ValueError, match="--eval-keypoints='learned'"):
+        pretrain_bc.main(pretrain_bc.Args(eval_keypoints="learned", out=tmp_path / "p.zip"))
 
 
 def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):

@@ -37,6 +37,10 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, total_steps=0))
     with pytest.raises(ValueError, match="rollout_envs=-1"):
         train_ppo.main(small_args(tmp_path, rollout_envs=-1))
+    with pytest.raises(ValueError, match="learning_rate=0.0 must be positive"):
+        train_ppo.main(small_args(tmp_path, learning_rate=0.0))
+    with pytest.raises(ValueError, match="ent_coef=-0.1"):
+        train_ppo.main(small_args(tmp_path, ent_coef=-0.1))
 
 
 def test_rollout_matches_the_papers_parallel_envs(tmp_path):
