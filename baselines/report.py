@@ -42,6 +42,9 @@ class Args:
     """``<env id>/<label>/seed<k>.json`` from ``evaluate.py --no-deterministic`` on a run's
     final.zip: its sampled-action success, for runs whose own evaluations predate
     ``--eval-sampled``"""
+    clone_dir: Path | None = Path("results/ppo/clones")
+    """JSONs of ``pretrain_bc.py`` (behaviour clones of the scripted plan, no PPO): a table of
+    their held-out success of their own, ``<out>/clones.json``"""
     keep_committed: bool = True
     """also report the histories already copied to ``<out>/runs/`` by an earlier report (runs
     whose folders are gone, e.g. from an earlier session); a finished run found under
@@ -132,6 +135,40 @@ def table(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def summarise_clones(clone_dir: Path) -> dict:
+    """``{env id: {"<method>, <eval keypoints>": {mean, std, seeds, sampled, demos_kept,
+    demo_steps}}}`` over the ``pretrain_bc.py`` JSONs in ``clone_dir`` (one per seed)."""
+    groups: dict = {}
+    for path in sorted(clone_dir.glob("*.json")):
+        res = json.loads(path.read_text())
+        if "success_rate" not in res or res.get("env_id") not in ENV_IDS:
+            continue
+        key = f"{res['method']}, {res.get('eval_keypoints', res['keypoints'])} keypoints"
+        groups.setdefault(res["env_id"], {}).setdefault(key, []).append(res)
+    out: dict = {}
+    for env_id, kinds in groups.items():
+        for key, seeds in kinds.items():
+            greedy = [r["success_rate"] for r in seeds]
+            sampled = [r["success_rate_sampled"] for r in seeds if "success_rate_sampled" in r]
+            out.setdefault(env_id, {})[key] = {
+                "mean": round(float(np.mean(greedy)), 4), "std": round(float(np.std(greedy)), 4), "seeds": len(seeds),
+                "sampled": {"mean": round(float(np.mean(sampled)), 4), "std": round(float(np.std(sampled)), 4), "seeds": len(sampled)} if sampled else None,
+                "demos_kept": [r["demos_kept"] for r in seeds], "demo_steps": [r["demo_steps"] for r in seeds],
+            }
+    return out
+
+
+def clone_table(clones: dict) -> str:
+    lines = ["| task | behaviour clone of the scripted plan (0 PPO steps) | greedy: mean (std) | seeds | sampled: mean (std) | demonstrations kept per seed |",
+             "|---|---|---|---|---|---|"]
+    for env_id in ENV_IDS:
+        for key, c in sorted(clones.get(env_id, {}).items()):
+            sampled = f"{c['sampled']['mean']:.3f} ({c['sampled']['std']:.3f})" if c["sampled"] else "–"
+            demos = ", ".join(str(k) for k in c["demos_kept"])
+            lines.append(f"| {env_id} | {key} | {c['mean']:.3f} ({c['std']:.3f}) | {c['seeds']} | {sampled} | {demos} |")
+    return "\n".join(lines) + "\n"
+
+
 def plot_curves(runs: dict, out: Path) -> list[Path]:
     import matplotlib
 
@@ -172,6 +209,12 @@ def main(args: Args) -> dict:
     (args.out / "table.md").write_text(table(summary))
     plot_curves(runs, args.out)
     print(table(summary))
+    if args.clone_dir is not None and args.clone_dir.is_dir():
+        clones = summarise_clones(args.clone_dir)
+        (args.out / "clones.json").write_text(json.dumps(clones, indent=2) + "\n")
+        with open(args.out / "table.md", "a") as f:
+            f.write("\n" + clone_table(clones))
+        print(clone_table(clones))
     return summary
 
 

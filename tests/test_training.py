@@ -100,6 +100,18 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results", sampled_dir=tmp_path / "sampled"))
     assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"]["mean"] == 0.25
     assert (tmp_path / "results" / "curves_TAC-ButtonPress-v1.png").stat().st_size > 1000
+    # behaviour clones (pretrain_bc.py JSONs) get a table of their own, mean (std) over seeds
+    clones = tmp_path / "clones"
+    clones.mkdir()
+    for seed, (greedy, sampled) in enumerate([(1.0, 0.8), (0.6, 1.0)]):
+        (clones / f"s{seed}.json").write_text(json.dumps({
+            "env_id": "TAC-BlockTumble-v1", "method": "tac_keypoints_axes", "seed": seed, "keypoints": "ground_truth",
+            "eval_keypoints": "descriptor", "demos_kept": 40 - seed, "demo_steps": 1200, "success_rate": greedy, "success_rate_sampled": sampled}))
+    report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results", sampled_dir=tmp_path / "sampled", clone_dir=clones))
+    c = json.loads((tmp_path / "results" / "clones.json").read_text())["TAC-BlockTumble-v1"]["tac_keypoints_axes, descriptor keypoints"]
+    assert (c["mean"], c["std"], c["seeds"], c["sampled"]["mean"], c["demos_kept"]) == (0.8, 0.2, 2, 0.9, [40, 39])
+    assert "| TAC-BlockTumble-v1 | tac_keypoints_axes, descriptor keypoints | 0.800 (0.200) | 2 | 0.900 (0.100) | 40, 39 |" in (
+        tmp_path / "results" / "table.md").read_text()
     # the copies under results/runs keep a run in the table once its folder is gone
     import shutil
 
