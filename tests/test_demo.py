@@ -27,6 +27,15 @@ def test_demo_runs_the_shipped_button_policy_and_writes_the_figures(tmp_path, mo
     assert json.loads((tmp_path / "summary.json").read_text()) == summary
 
 
+def test_demo_runs_the_shipped_block_policy(tmp_path, monkeypatch):
+    assert demo.shipped_policy("TAC-BlockTumble-v1") is not None, "assets/policies must ship the block policy"
+    monkeypatch.setattr(demo, "TASKS", {"TAC-BlockTumble-v1": demo.TASKS["TAC-BlockTumble-v1"]})
+    summary = demo.main(demo.Args(out=tmp_path, variations=[0]))
+    s = summary["TAC-BlockTumble-v1"]
+    assert s["policy"].startswith("PPO tac_keypoints_axes") and "descriptor" in s["policy"]
+    assert s["success_rate"] == 1.0
+
+
 def test_demo_falls_back_to_the_scripted_solver_and_refuses_a_wrong_policy(tmp_path, monkeypatch):
     monkeypatch.setattr(demo, "TASKS", {"TAC-BlockTumble-v1": demo.TASKS["TAC-BlockTumble-v1"]})
     policies = tmp_path / "policies"
