@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from tac_maniskill.training import ENV_IDS, METHODS, parse_method_label
+from tac_maniskill.training import ENV_IDS, METHODS, PRIORITY_LEVELS, parse_method_label
 
 #: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds.
 PAPER = {
@@ -143,7 +143,9 @@ def summarise_clones(clone_dir: Path) -> dict:
         res = json.loads(path.read_text())
         if "success_rate" not in res or res.get("env_id") not in ENV_IDS:
             continue
-        key = f"{res['method']}, {res.get('eval_keypoints', res['keypoints'])} keypoints"
+        levels = res.get("priority_levels")
+        label = res["method"] + (f"-L{levels}" if levels is not None and levels != PRIORITY_LEVELS[res["env_id"]] else "")
+        key = f"{label}, {res.get('eval_keypoints', res['keypoints'])} keypoints"
         groups.setdefault(res["env_id"], {}).setdefault(key, []).append(res)
     out: dict = {}
     for env_id, kinds in groups.items():
