@@ -14,13 +14,19 @@ sys.path.insert(0, str(ROOT / "baselines"))
 import demo  # noqa: E402
 
 
-def test_demo_runs_the_shipped_button_policy_and_writes_the_figures(tmp_path, monkeypatch):
-    assert demo.shipped_policy("TAC-ButtonPress-v1") is not None, "assets/policies must ship the button policy"
-    monkeypatch.setattr(demo, "TASKS", {"TAC-ButtonPress-v1": demo.TASKS["TAC-ButtonPress-v1"]})
-    summary = demo.main(demo.Args(out=tmp_path, variations=[0]))
-    s = summary["TAC-ButtonPress-v1"]
+def _run_shipped_policy(env_id: str, out: Path, monkeypatch) -> dict:
+    """demo.py on held-out variation 0 of one task, which must ship a descriptor-keypoint policy that solves it."""
+    assert demo.shipped_policy(env_id) is not None, f"assets/policies must ship the {env_id} policy"
+    monkeypatch.setattr(demo, "TASKS", {env_id: demo.TASKS[env_id]})
+    summary = demo.main(demo.Args(out=out, variations=[0]))
+    s = summary[env_id]
     assert s["policy"].startswith("PPO tac_keypoints_axes") and "descriptor" in s["policy"]
     assert s["success_rate"] == 1.0
+    return summary
+
+
+def test_demo_runs_the_shipped_button_policy_and_writes_the_figures(tmp_path, monkeypatch):
+    summary = _run_shipped_policy("TAC-ButtonPress-v1", tmp_path, monkeypatch)
     for name in ("objects.png", "keypoints_TAC-ButtonPress-v1.png", "TAC-ButtonPress-v1.mp4"):
         assert (tmp_path / name).stat().st_size > 1000
     assert "| TAC-ButtonPress-v1 | PPO" in (tmp_path / "summary.md").read_text()
@@ -28,12 +34,7 @@ def test_demo_runs_the_shipped_button_policy_and_writes_the_figures(tmp_path, mo
 
 
 def test_demo_runs_the_shipped_block_policy(tmp_path, monkeypatch):
-    assert demo.shipped_policy("TAC-BlockTumble-v1") is not None, "assets/policies must ship the block policy"
-    monkeypatch.setattr(demo, "TASKS", {"TAC-BlockTumble-v1": demo.TASKS["TAC-BlockTumble-v1"]})
-    summary = demo.main(demo.Args(out=tmp_path, variations=[0]))
-    s = summary["TAC-BlockTumble-v1"]
-    assert s["policy"].startswith("PPO tac_keypoints_axes") and "descriptor" in s["policy"]
-    assert s["success_rate"] == 1.0
+    _run_shipped_policy("TAC-BlockTumble-v1", tmp_path, monkeypatch)
 
 
 def test_demo_falls_back_to_the_scripted_solver_and_refuses_a_wrong_policy(tmp_path, monkeypatch):
