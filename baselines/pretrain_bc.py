@@ -20,8 +20,9 @@ and the policy is refit on all labels so far.
 Writes the SB3 ``.zip`` (load it with ``PPO.load`` or pass it to ``train_ppo --init-from``) and
 ``<out>.json``: demonstrations kept, action accuracy on held-out demonstration steps, per
 DAgger round the clone's success while collecting, and the held-out test success of the final
-policy (greedy and sampled; ``--eval-keypoints descriptor`` evaluates it with descriptor keypoints). The scripted demonstrations are cached in ``<out>.demos.npz``
-(reused when the arguments match; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
+policy (greedy and sampled; ``--eval-keypoints descriptor`` evaluates it with descriptor
+keypoints). The scripted demonstrations are cached in ``<out>.demos.npz`` (reused when the
+arguments match; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from tac_maniskill.training import ENV_IDS, METHODS, PRIORITY_LEVELS, parse_method_label
+from tac_maniskill.training import ENV_IDS, METHODS, method_label, parse_method_label
 
 #: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds.
 PAPER = {
@@ -58,13 +58,12 @@ def _finished_histories(run_dir: Path) -> dict:
         env_id, method, seed = path.parts[-4], path.parts[-3], path.parts[-2]
         state_file = path.parent / "state.json"
         finished = state_file.exists() and json.loads(state_file.read_text()).get("finished", False)
-        evals = json.loads(path.read_text())
-        if env_id in ENV_IDS and evals and finished:
-            found[env_id, method, seed] = evals
+        if finished:
+            found[env_id, method, seed] = json.loads(path.read_text())
     return found
 
 
-def load_runs(run_dirs: Path | list[Path], out: Path | None = None, sampled_dir: Path | None = None, keep_committed: bool = True) -> dict:
+def load_runs(run_dirs: list[Path], out: Path | None = None, sampled_dir: Path | None = None, keep_committed: bool = True) -> dict:
     """Finished runs' evaluation histories by env id and method; with ``out``, each is also
     copied to ``<out>/runs/<env id>/<method>/seed<k>.json`` so the results can be committed
     without the run folders (checkpoints, TensorBoard logs), and (``keep_committed``) the
@@ -75,7 +74,7 @@ def load_runs(run_dirs: Path | list[Path], out: Path | None = None, sampled_dir:
     if out is not None and keep_committed:
         for path in sorted((out / "runs").glob("*/*/seed*.json")):
             histories[path.parts[-3], path.parts[-2], path.stem] = json.loads(path.read_text())
-    for run_dir in [run_dirs] if isinstance(run_dirs, Path) else run_dirs:
+    for run_dir in run_dirs:
         histories.update(_finished_histories(run_dir))
     runs: dict = {}
     for (env_id, method, seed), evals in sorted(histories.items()):
@@ -143,8 +142,7 @@ def summarise_clones(clone_dir: Path) -> dict:
         res = json.loads(path.read_text())
         if "success_rate" not in res or res.get("env_id") not in ENV_IDS:
             continue
-        levels = res.get("priority_levels")
-        label = res["method"] + (f"-L{levels}" if levels is not None and levels != PRIORITY_LEVELS[res["env_id"]] else "")
+        label = method_label(res["method"], env_id=res["env_id"], priority_levels=res.get("priority_levels"))
         key = f"{label}, {res.get('eval_keypoints', res['keypoints'])} keypoints"
         groups.setdefault(res["env_id"], {}).setdefault(key, []).append(res)
     out: dict = {}
@@ -208,15 +206,14 @@ def main(args: Args) -> dict:
     args.out.mkdir(parents=True, exist_ok=True)
     summary = summarise(runs)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    (args.out / "table.md").write_text(table(summary))
-    plot_curves(runs, args.out)
-    print(table(summary))
+    text = table(summary)
     if args.clone_dir is not None and args.clone_dir.is_dir():
         clones = summarise_clones(args.clone_dir)
         (args.out / "clones.json").write_text(json.dumps(clones, indent=2) + "\n")
-        with open(args.out / "table.md", "a") as f:
-            f.write("\n" + clone_table(clones))
-        print(clone_table(clones))
+        text += "\n" + clone_table(clones)
+    (args.out / "table.md").write_text(text)
+    plot_curves(runs, args.out)
+    print(text)
     return summary
 
 
