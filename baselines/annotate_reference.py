@@ -18,6 +18,13 @@ title says which is next); right click / backspace undoes, close the window to s
 as ``"mode": "interactive"``::
 
     python baselines/annotate_reference.py --family door --interactive
+
+More views: ``--add-view`` annotates the object (``--variation``, ``--seed``) the same way into
+``<out>/views/v<variation>_s<seed>/`` and lists it in ``<out>/reference_pixels.json``'s
+``more_views``; the descriptor provider then matches against each keypoint's mean descriptor over
+all the views (``tac_maniskill.keypoints.reference.load_reference_views``)::
+
+    python baselines/annotate_reference.py --family block --variation 3 --add-view
 """
 
 from __future__ import annotations
@@ -32,7 +39,7 @@ import tyro
 
 import tac_maniskill  # noqa: F401
 from tac_maniskill.keypoints.capture import FAMILIES, render_camera, set_robot_visible
-from tac_maniskill.keypoints.reference import Reference, project_to_pixels, reference_dir, save_reference
+from tac_maniskill.keypoints.reference import Reference, load_reference, project_to_pixels, reference_dir, save_reference
 
 
 @dataclass
@@ -43,6 +50,7 @@ class Args:
     hide_robot: bool = False  #: hide the robot's visuals in the reference image
     interactive: bool = False
     out: Path | None = None  #: default assets/<family>/
+    add_view: bool = False  #: annotate a further view of <out>'s reference (see the module docstring) instead of replacing it
 
 
 def render_reference(family: str, variation: int, seed: int, hide_robot: bool):
@@ -160,7 +168,23 @@ def annotate(family: str, args: Args) -> Path:
                           "surface_offset_object": [round(float(x), 5) for x in offsets[k]]})
     ref = Reference(family, r["rgb"], r["names"], pixels, annotation, {"K": r["K"].round(5).tolist(), "E": r["E"].round(6).tolist()},
                     r["object_axes"], extra)
-    path = save_reference(ref, args.out or reference_dir(family))
+    out = args.out or reference_dir(family)
+    if args.add_view:
+        first = load_reference(out, family=family)
+        if first.names != ref.names:
+            raise SystemExit(f"{out} annotates {first.names}, this view {ref.names}")
+        view = f"views/v{args.variation}_s{args.seed}"
+        if annotation["mode"] == "projected":
+            annotation["command"] += " --add-view"
+        path = save_reference(ref, out / view)
+        if view not in first.more_views:
+            first.more_views.append(view)
+            save_reference(first, out)
+        print(f"{family}: view {view} added to {out / 'reference_pixels.json'} (views: {first.more_views})")
+    else:
+        if (Path(out) / "reference_pixels.json").is_file():
+            ref.more_views = load_reference(out, family=family).more_views  # re-annotating the first view keeps the others
+        path = save_reference(ref, out)
     print(f"{family}: {path}  pixels {pixels.tolist()}  surface gaps (m) {[e.get('surface_gap_m') for e in extra]}")
     return path
 

@@ -62,6 +62,7 @@ class Args:
     first_variation: int = 0  #: variations first_variation .. first_variation + variations - 1 of the split
     checkpoint_dir: Path | None = None  #: default assets/descriptors
     reference_root: Path | None = None  #: default assets (reference in <root>/<family>/)
+    views: bool = True  #: average the reference descriptors over the reference's more_views (--no-views: the first reference only)
     topk: int = 1
     mask: str = "keypoint_link"  #: where the argmin may land: keypoint_link | object | none (the provider's default first)
     surface_offset: bool = True  #: add the reference's surface-to-semantic-point offsets (object frame)
@@ -101,7 +102,7 @@ def bench_group(label: str, args: Args):
     ckpt = (args.checkpoint_dir / f"{family}.pt") if args.checkpoint_dir else None
     ref = (args.reference_root / family) if args.reference_root else None
     provider = DescriptorKeypoints(family, checkpoint=ckpt, reference=ref, topk=args.topk, mask=args.mask, on_invalid="nan",
-                                   surface_offset=args.surface_offset, axes=args.axes)
+                                   surface_offset=args.surface_offset, axes=args.axes, views=args.views)
     names = provider.names
     errs, oracle, ms, render_ms, invalid = [], [], [], [], 0
     axes_err = {m: [] for m in AXES_METHODS}
@@ -144,6 +145,7 @@ def bench_group(label: str, args: Args):
     out = {
         "family": family,
         "env_kwargs": kwargs,
+        "reference_views": len(provider.references),
         "n_images": int(E.shape[0]),
         "n_keypoints": int(E.size),
         **_fractions(E.ravel()),

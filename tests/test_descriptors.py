@@ -16,7 +16,7 @@ from tac_maniskill.keypoints import geometry as G
 from tac_maniskill.keypoints.descriptor_net import DescriptorCheckpointError, DescriptorNet, descriptor_to_rgb, load_checkpoint, save_checkpoint
 from tac_maniskill.keypoints.descriptor_provider import DescriptorKeypoints, KeypointNotFoundError, default_checkpoint
 from tac_maniskill.keypoints.losses import PairSamples, pixelwise_contrastive_loss, sample_pair_pixels
-from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference, save_reference
+from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference, load_reference_views, save_reference
 
 torch.set_num_threads(1)
 H = W = 32
@@ -165,6 +165,65 @@ def test_reference_roundtrip_and_rejections(tmp_path):
         _reference([[1, 1]])
     with pytest.raises(FileNotFoundError):
         load_reference(tmp_path / "nowhere")
+
+
+def test_reference_views_load_and_rejections(tmp_path):
+    first = _reference([[3, 4], [10, 20]])
+    first.more_views = ["views/a", "views/b"]
+    save_reference(first, tmp_path / "button")
+    save_reference(_reference([[5, 6], [11, 21]]), tmp_path / "button" / "views" / "a")
+    with pytest.raises(FileNotFoundError, match="views/b"):
+        load_reference_views(tmp_path / "button")
+    save_reference(_reference([[7, 8], [12, 22]]), tmp_path / "button" / "views" / "b")
+    refs = load_reference_views(tmp_path / "button", family="button")
+    assert [r.pixels.tolist() for r in refs] == [[[3, 4], [10, 20]], [[5, 6], [11, 21]], [[7, 8], [12, 22]]]
+    assert load_reference(tmp_path / "button").more_views == ["views/a", "views/b"]  # the first alone still loads
+    save_reference(_reference([[7, 8], [12, 22]], names=("button_rim", "button_center")), tmp_path / "button" / "views" / "b")
+    with pytest.raises(ReferenceError, match="same names"):
+        load_reference_views(tmp_path / "button")
+    save_reference(_reference([[7, 8], [12, 22]], family="block"), tmp_path / "button" / "views" / "b")
+    with pytest.raises(ReferenceError, match="block"):
+        load_reference_views(tmp_path / "button")
+    nested = _reference([[7, 8], [12, 22]])
+    nested.more_views = ["../a"]
+    save_reference(nested, tmp_path / "button" / "views" / "b")
+    with pytest.raises(ReferenceError, match="more views itself"):
+        load_reference_views(tmp_path / "button")
+    doc = json.loads((tmp_path / "button" / "reference_pixels.json").read_text())
+    doc["more_views"] = "views/a"  # a string, not a list
+    (tmp_path / "button" / "reference_pixels.json").write_text(json.dumps(doc))
+    with pytest.raises(ReferenceError, match="more_views"):
+        load_reference(tmp_path / "button")
+
+
+def test_provider_averages_reference_descriptors_over_views(tmp_path, monkeypatch):
+    """With the coordinate network a reference descriptor is its pixel's coordinates, so the
+    mean over two views is the mean pixel, which is where the match lands; surface offsets are
+    averaged too; views=False uses the first reference only."""
+    import tac_maniskill.keypoints.descriptor_provider as dp
+
+    monkeypatch.setattr(dp, "load_checkpoint", lambda path, family: (CoordNet(), {}))
+    first = _reference([[4, 6], [20, 8]])
+    first.more_views = ["views/b"]
+    first.extra = [{"surface_offset_object": [0.0, 0.0, 0.01]}, {"surface_offset_object": [0.0, 0.0, 0.0]}]
+    second = _reference([[8, 10], [24, 12]])
+    second.extra = [{"surface_offset_object": [0.0, 0.0, 0.03]}, {"surface_offset_object": [0.02, 0.0, 0.0]}]
+    save_reference(first, tmp_path / "ref")
+    save_reference(second, tmp_path / "ref" / "views" / "b")
+    rgb = torch.zeros(1, H, W, 3, dtype=torch.uint8)
+    depth = torch.full((1, H, W), 0.8)
+    p = DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=tmp_path / "ref")
+    assert len(p.references) == 2 and p.reference.pixels.tolist() == [[4, 6], [20, 8]]
+    assert p.find(rgb, depth, K[None], E[None]).pixels[0].tolist() == [[6, 8], [22, 10]]
+    assert torch.allclose(p.surface_offsets, torch.tensor([[0.0, 0.0, 0.02], [0.01, 0.0, 0.0]]))
+    only_first = DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=tmp_path / "ref", views=False)
+    assert len(only_first.references) == 1
+    assert only_first.find(rgb, depth, K[None], E[None]).pixels[0].tolist() == [[4, 6], [20, 8]]
+    # an explicit list of references is averaged the same way; an empty one is refused
+    listed = DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=[first, second])
+    assert listed.find(rgb, depth, K[None], E[None]).pixels[0].tolist() == [[6, 8], [22, 10]]
+    with pytest.raises(ReferenceError, match="empty"):
+        DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=[])
 
 
 # ------------------------------------------------------------------------------ provider

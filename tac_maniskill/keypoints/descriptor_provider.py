@@ -37,7 +37,7 @@ import torch
 from tac_maniskill.keypoints.capture import FAMILIES, family_of_env, object_link_ids, object_mask, render_camera
 from tac_maniskill.keypoints.descriptor_net import DescriptorNet, load_checkpoint
 from tac_maniskill.keypoints.geometry import DEFAULT_MAX_DEPTH, depth_to_metres, lift_pixels
-from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference
+from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference, load_reference_views
 
 MASK_MODES = ("object", "keypoint_link", "none")
 
@@ -70,7 +70,12 @@ class DescriptorKeypoints:
     Args:
         family: "button" | "block" | "door"; None: from the env at the first call.
         checkpoint: descriptor model; default ``assets/descriptors/<family>.pt``.
-        reference: a ``Reference``, a folder or a JSON path; default ``assets/<family>/``.
+        reference: a ``Reference``, a folder or a JSON path, or a list of these; default
+            ``assets/<family>/``. With several references (a list, or a reference's
+            ``more_views``), each keypoint's reference descriptor (and surface offset) is the
+            mean over them.
+        views: also load the ``more_views`` that a reference folder names (False: only the
+            first reference of each folder).
         camera: the env camera to read / render.
         mask: where the argmin may land: "keypoint_link" (the default: only the pixels of the
             link each keypoint belongs to, e.g. the door handle or the button cap, by the
@@ -113,6 +118,7 @@ class DescriptorKeypoints:
         axes: str = "state",
         axes_method: str | None = None,
         surface_offset: bool = True,
+        views: bool = True,
         threads: int | None = None,
     ):
         if family is not None and family not in FAMILIES:
@@ -142,9 +148,11 @@ class DescriptorKeypoints:
         self.axes_method = axes_method
         self.threads = threads
         self.surface_offset = surface_offset
+        self.views = views
         self._reference_arg = reference
         self.net: DescriptorNet | None = None
-        self.reference: Reference | None = None
+        self.reference: Reference | None = None  #: the first reference (figures, axes)
+        self.references: list[Reference] = []  #: every reference the descriptors are averaged over
         self.reference_descriptors: torch.Tensor | None = None
         self.surface_offsets: torch.Tensor | None = None
         self.last: KeypointResult | None = None
@@ -156,24 +164,41 @@ class DescriptorKeypoints:
     def _load(self, family: str) -> None:
         ckpt = Path(self.checkpoint) if self.checkpoint is not None else default_checkpoint(family)
         self.net, self.checkpoint_info = load_checkpoint(ckpt, family=family)
-        ref = self._reference_arg
-        if ref is None:
-            ref = load_reference(family)
-        elif not isinstance(ref, Reference):
-            ref = load_reference(Path(ref), family=family)
-        if ref.family != family:
-            raise ReferenceError(f"the reference annotates the {ref.family!r} family, not {family!r}")
-        self.reference = ref
-        self.family = family
-        with torch.inference_mode():
-            desc = self.net(torch.from_numpy(ref.image)[None])[0]
-        px = torch.as_tensor(ref.pixels, dtype=torch.long)
-        self.reference_descriptors = desc[:, px[:, 1], px[:, 0]].T.contiguous()  # (K, D)
-        self.reference_descriptor_image = desc
-        offsets = [e.get("surface_offset_object") if isinstance(e, dict) else None for e in (ref.extra or [])]
-        if self.surface_offset and (len(offsets) != len(ref.names) or any(o is None for o in offsets)):
-            raise ReferenceError("surface_offset=True needs a surface_offset_object for every reference keypoint (projected annotation)")
-        self.surface_offsets = torch.tensor(offsets, dtype=torch.float32) if self.surface_offset else None
+        refs = self._references(family)
+        self.references, self.reference, self.family = refs, refs[0], family
+        descs, offsets = [], []
+        for ref in refs:
+            with torch.inference_mode():
+                desc = self.net(torch.from_numpy(ref.image)[None])[0]
+            px = torch.as_tensor(ref.pixels, dtype=torch.long)
+            descs.append(desc[:, px[:, 1], px[:, 0]].T)  # (K, D)
+            if ref is refs[0]:
+                self.reference_descriptor_image = desc
+            offs = [e.get("surface_offset_object") if isinstance(e, dict) else None for e in (ref.extra or [])]
+            if self.surface_offset and (len(offs) != len(ref.names) or any(o is None for o in offs)):
+                raise ReferenceError("surface_offset=True needs a surface_offset_object for every reference keypoint (projected annotation)")
+            offsets.append(offs)
+        self.reference_descriptors = torch.stack(descs).mean(0).contiguous()  # (K, D)
+        self.surface_offsets = torch.tensor(offsets, dtype=torch.float32).mean(0) if self.surface_offset else None
+
+    def _references(self, family: str) -> list[Reference]:
+        arg = self._reference_arg
+        items = list(arg) if isinstance(arg, (list, tuple)) else [arg]
+        if not items:
+            raise ReferenceError("reference= is an empty list; give at least one reference")
+        refs: list[Reference] = []
+        for item in items:
+            if isinstance(item, Reference):
+                refs.append(item)
+                continue
+            where = family if item is None else Path(item)
+            refs.extend(load_reference_views(where, family=family) if self.views else [load_reference(where, family=family)])
+        for ref in refs:
+            if ref.family != family:
+                raise ReferenceError(f"the reference annotates the {ref.family!r} family, not {family!r}")
+            if ref.names != refs[0].names:
+                raise ReferenceError(f"references disagree on the keypoint names: {ref.names} vs {refs[0].names}")
+        return refs
 
     def _ensure_loaded(self, env) -> None:
         fam = family_of_env(env)

@@ -10,7 +10,14 @@ One reference per family under ``assets/<family>/``: ``reference.png`` (the RGB 
      "keypoints": [{"name": "handle_root", "pixel": [u, v], ...}, ...],   # in the env's keypoint_names order
      "annotation": {"mode": "projected" | "interactive", ...provenance...},
      "camera": {"K": 3x3, "E": 3x4},          # of the reference view (optional)
-     "object_axes": 3x3}                      # world-frame object axes of the reference object (optional)
+     "object_axes": 3x3,                      # world-frame object axes of the reference object (optional)
+     "more_views": ["views/v3_s0", ...]}      # more annotated references of the family (optional)
+
+``more_views`` names folders (relative to this JSON's folder) that each hold a reference of the
+same family and keypoint names: further training objects / poses annotated the same way. The
+descriptor provider matches against the mean of each keypoint's descriptor over all the views
+(``load_reference_views``), which is less tied to one object's look; the first reference stays
+the one drawn in figures.
 
 A pixel is ``[u, v]`` = [column, row] (integer index; its centre is at (u + 0.5, v + 0.5) in
 the intrinsics' coordinates). ``load_reference`` validates everything (format, family, pixels
@@ -36,6 +43,7 @@ __all__ = [
     "Reference",
     "reference_dir",
     "load_reference",
+    "load_reference_views",
     "save_reference",
     "project_to_pixels",
 ]
@@ -58,6 +66,8 @@ class Reference:
     camera: dict[str, Any] | None = None
     object_axes: np.ndarray | None = None  #: (3, 3) columns, world
     extra: dict[str, Any] = field(default_factory=dict)  #: per-keypoint extra fields (list of dicts)
+    more_views: list[str] = field(default_factory=list)  #: folders of further references, relative to this one
+    folder: Path | None = None  #: where it was loaded from (None: built in memory)
 
     def __post_init__(self):
         self.pixels = np.asarray(self.pixels)
@@ -130,8 +140,33 @@ def load_reference(family_or_folder: str | Path, family: str | None = None) -> R
     ref.annotation, ref.camera = doc.get("annotation", {}), doc.get("camera")
     ref.object_axes = np.asarray(doc["object_axes"], dtype=np.float64) if doc.get("object_axes") is not None else None
     ref.extra = [{k: v for k, v in kp.items() if k not in ("name", "pixel")} for kp in kps]
+    views = doc.get("more_views") or []
+    if not isinstance(views, list) or not all(isinstance(v, str) and v for v in views):
+        raise ReferenceError(f"{path}: 'more_views' must be a list of folder names, got {views!r}")
+    ref.more_views = list(views)
+    ref.folder = path.parent
     validate(ref, str(path))
     return ref
+
+
+def load_reference_views(family_or_folder: str | Path, family: str | None = None) -> list[Reference]:
+    """The reference at ``family_or_folder`` (as ``load_reference``) followed by the references
+    its ``more_views`` name. Every view must annotate the same family and the same keypoint
+    names in the same order (``ReferenceError`` otherwise; a missing view folder is a
+    ``FileNotFoundError``)."""
+    first = load_reference(family_or_folder, family=family)
+    refs = [first]
+    for view in first.more_views:
+        folder = first.folder / view
+        if not (folder / "reference_pixels.json").is_file():
+            raise FileNotFoundError(f"{first.folder / 'reference_pixels.json'} names the view {view!r}, but {folder} holds no reference_pixels.json")
+        ref = load_reference(folder, family=first.family)
+        if ref.names != first.names:
+            raise ReferenceError(f"the view {folder} annotates {ref.names}, not the first reference's {first.names} (same names, same order needed)")
+        if ref.more_views:
+            raise ReferenceError(f"the view {folder} names more views itself ({ref.more_views}); list every view in the first reference")
+        refs.append(ref)
+    return refs
 
 
 def save_reference(ref: Reference, folder: Path) -> Path:
@@ -153,6 +188,8 @@ def save_reference(ref: Reference, folder: Path) -> Path:
         "camera": ref.camera,
         "object_axes": None if ref.object_axes is None else np.asarray(ref.object_axes).round(6).tolist(),
     }
+    if ref.more_views:
+        doc["more_views"] = list(ref.more_views)
     path = folder / "reference_pixels.json"
     path.write_text(json.dumps(doc, indent=1) + "\n")
     return path
