@@ -37,7 +37,7 @@ from tac_maniskill.keypoints.geometry import (
     project,
 )
 from tac_maniskill.keypoints.losses import pixelwise_contrastive_loss, sample_pair_pixels
-from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference, save_reference
+from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference, load_reference_views, save_reference
 
 __all__ = [
     "AXES_METHODS",
@@ -60,6 +60,7 @@ __all__ = [
     "lift_pixels",
     "load_checkpoint",
     "load_reference",
+    "load_reference_views",
     "save_reference",
     "pixelwise_contrastive_loss",
     "project",
