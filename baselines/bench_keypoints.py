@@ -71,6 +71,7 @@ class Args:
     figures: bool = True
     figure_dir: Path = Path("results/keypoints")
     n_figure_images: int = 5
+    update: bool = False  #: keep the groups already in --out and replace only those run now (e.g. after changing one family's reference)
 
 
 def _fractions(errs_cm: np.ndarray) -> dict[str, float]:
@@ -214,8 +215,18 @@ def figure(label: str, provider: DescriptorKeypoints, samples: list[dict], path:
     plt.close(fig)
 
 
+#: settings that change what a group's numbers mean: --update merges only into a file measured with the same ones
+SAME_SETTINGS = ("seeds", "variations", "split", "first_variation", "checkpoint_dir", "reference_root", "topk", "mask", "surface_offset", "axes")
+
+
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
+    if args.update and args.out.exists():
+        old = json.loads(args.out.read_text()).get("settings", {})
+        now = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+        differ = {k: (old.get(k), now[k]) for k in SAME_SETTINGS if k in old and old[k] != now[k]}
+        if differ:
+            raise SystemExit(f"--update: {args.out} was measured with other settings {differ} (old, now); write another --out")
     results = {}
     for label in args.groups:
         if label not in GROUPS:
@@ -232,11 +243,14 @@ def main(args: Args) -> dict:
             print(f"    {name:18s} within_2cm {kp['within_2cm']:.3f}  median {kp['median_cm']:.2f} cm   oracle median {r['oracle_per_keypoint'][name]['median_cm']:.2f} cm")
         if args.figures:
             figure(label, provider, samples, args.figure_dir / f"{label.replace('/', '_').replace('TAC-', '')}.png")
-    doc = {
-        "settings": {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()},
-        "torch_threads": torch.get_num_threads(),
-        "results": results,
-    }
+    settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    for r in results.values():
+        r["measured_with"] = {"groups": settings["groups"], "date": time.strftime("%Y-%m-%d")}
+    if args.update and args.out.exists():
+        old = json.loads(args.out.read_text())
+        results = {**old.get("results", {}), **results}
+        settings["groups"] = list(results)
+    doc = {"settings": settings, "torch_threads": torch.get_num_threads(), "results": results}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(doc, indent=1) + "\n")
     print(f"wrote {args.out}")
