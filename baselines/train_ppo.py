@@ -4,7 +4,10 @@
 
 Methods: ``ee_space`` (continuous pd_ee_delta_pose), ``tac_manual``, ``tac_keypoints``,
 ``tac_keypoints_axes`` (see ``tac_maniskill.training``). Trains on the train split with
-``--num-envs`` CPU envs (one per subprocess); writes to ``<run-dir>/<env id>/<method>/seed<k>/``:
+``--num-envs`` CPU envs (one per subprocess) or, with ``--sim-backend physx_cuda`` on a CUDA
+machine, one batched ManiSkill env of ``--num-envs`` GPU-simulated scenes
+(``training.make_batched_vec_env``; built and tested on the CPU simulator with one env, not yet
+run on a GPU); writes to ``<run-dir>/<env id>/<method>/seed<k>/``:
 
 - ``config.json`` (the arguments), ``state.json`` (progress, eval history, finished flag);
 - ``checkpoints/latest.zip`` every ``--checkpoint-every`` policy steps (``--resume`` continues
@@ -57,6 +60,10 @@ class Args:
     total_steps: Optional[int] = None
     """policy steps (all envs together); default per task, DEFAULT_BUDGET"""
     num_envs: int = 4
+    sim_backend: Literal["physx_cpu", "physx_cuda"] = "physx_cpu"
+    """physx_cpu: --num-envs env processes on the CPU simulator; physx_cuda: one batched env
+    simulating --num-envs scenes on the GPU (each scene one training variation, drawn when the
+    env is built); held-out evaluation runs on the CPU simulator either way"""
     run_dir: Path = Path("runs")
     checkpoint_every: int = 5_000
     eval_every: int = 20_000
@@ -117,6 +124,11 @@ def _validate(args: Args) -> int:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
         raise ValueError(f"num_envs={args.num_envs} must be >= 1")
+    if args.sim_backend == "physx_cuda":
+        import torch
+
+        if not torch.cuda.is_available():
+            raise ValueError("--sim-backend physx_cuda needs a CUDA GPU, and torch sees none here; use physx_cpu (env processes)")
     if args.torch_threads < 1:
         raise ValueError(f"torch_threads={args.torch_threads} must be >= 1")
     if args.learning_rate is not None and args.learning_rate <= 0:
@@ -260,8 +272,17 @@ def _train(args: Args) -> Path:
     hp = PAPER_PPO[args.env_id]
     env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS,
                       priority_levels=args.priority_levels)
-    fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
-    venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
+    if args.sim_backend == "physx_cuda":
+        from stable_baselines3.common.vec_env import VecMonitor
+
+        from tac_maniskill.training import make_batched_vec_env
+
+        env_kwargs.pop("split")
+        venv = VecMonitor(make_batched_vec_env(num_envs=args.num_envs, sim_backend=args.sim_backend, split="train", **env_kwargs),
+                          info_keywords=("success",))
+    else:
+        fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
+        venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
     venv.seed(args.seed)
     n_steps = rollout_n_steps(hp.n_steps, args.rollout_envs, args.num_envs)
     batch = n_steps * args.num_envs

@@ -164,6 +164,36 @@ class HoldAction(gym.Wrapper):
         return obs, total, terminated, truncated, info
 
 
+def _task_kwargs(env_id: str, method: str, split: str, variation: int | None, hold_steps: int, render_mode: str | None,
+                 handle_family: str | None, reward_mode: str) -> dict[str, Any]:
+    """gym.make kwargs of a task env as every method's policy env uses it."""
+    check_env_id(env_id)
+    check_method(method)
+    kwargs: dict[str, Any] = dict(
+        obs_mode="state",
+        control_mode="pd_ee_delta_pose",
+        split=split,
+        variation=variation,
+        reward_mode=reward_mode,
+        max_episode_steps=EPISODE_POLICY_STEPS[env_id] * hold_steps,
+        render_mode=render_mode,
+    )
+    if handle_family is not None:
+        if env_id != "TAC-DoorOpen-v1":
+            raise ValueError(f"handle_family is only for TAC-DoorOpen-v1, not {env_id}")
+        kwargs["handle_family"] = handle_family
+    return kwargs
+
+
+def _tac_env(env: gym.Env, env_id: str, method: str, keypoints: Any, priority_levels: int | None, hold_steps: int):
+    """A TAC method's TACWrapper over ``env`` (tac_manual: ground-truth keypoints)."""
+    from tac_maniskill.wrapper import TACWrapper
+
+    provider = "ground_truth" if method == "tac_manual" else keypoints
+    levels = PRIORITY_LEVELS[env_id] if priority_levels is None else priority_levels
+    return TACWrapper(env, controllers=METHOD_CONTROLLERS[method], keypoints=provider, priority_levels=levels, hold_steps=hold_steps)
+
+
 def make_policy_env(
     env_id: str,
     method: str,
@@ -178,35 +208,50 @@ def make_policy_env(
 ) -> gym.Env:
     """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method
     (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`)."""
-    check_env_id(env_id)
-    check_method(method)
-    if priority_levels is None:
-        priority_levels = PRIORITY_LEVELS[env_id]
-    kwargs: dict[str, Any] = dict(
-        obs_mode="state",
-        control_mode="pd_ee_delta_pose",
-        split=split,
-        variation=variation,
-        reward_mode=reward_mode,
-        max_episode_steps=EPISODE_POLICY_STEPS[env_id] * hold_steps,
-        render_mode=render_mode,
-    )
+    kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode)
     if variation is None:
         kwargs["reconfiguration_freq"] = TRAIN_RECONFIGURE_EVERY
-    if handle_family is not None:
-        if env_id != "TAC-DoorOpen-v1":
-            raise ValueError(f"handle_family is only for TAC-DoorOpen-v1, not {env_id}")
-        kwargs["handle_family"] = handle_family
     env = gym.make(env_id, **kwargs)
     if method == "ee_space":
         from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
         return HoldAction(CPUGymWrapper(env), hold_steps)
-    from tac_maniskill.wrapper import TACWrapper, SB3Env
+    from tac_maniskill.wrapper import SB3Env
 
-    provider = "ground_truth" if method == "tac_manual" else keypoints
-    tac = TACWrapper(env, controllers=METHOD_CONTROLLERS[method], keypoints=provider, priority_levels=priority_levels, hold_steps=hold_steps)
-    return SB3Env(tac)
+    return SB3Env(_tac_env(env, env_id, method, keypoints, priority_levels, hold_steps))
+
+
+SIM_BACKENDS = ("physx_cpu", "physx_cuda")
+
+
+def make_batched_vec_env(
+    env_id: str,
+    method: str,
+    num_envs: int,
+    sim_backend: str = "physx_cuda",
+    split: str = "train",
+    keypoints: Any = "ground_truth",
+    hold_steps: int = HOLD_STEPS,
+    priority_levels: int | None = None,
+    reward_mode: str = "dense",
+):
+    """``num_envs`` envs simulated in one batched ManiSkill env (GPU simulation) as an SB3
+    VecEnv (``tac_maniskill.vec_env.BatchedVecEnv``), for one method: the batched counterpart of
+    ``num_envs`` :func:`make_policy_env` processes. Each parallel scene draws its own training
+    variation once, when the env is built (a partial reset cannot rebuild scenes, so there is
+    no reconfiguration); every reset draws a new pose. ``physx_cpu`` allows ``num_envs=1``
+    only (ManiSkill's CPU simulator runs one scene per process)."""
+    from tac_maniskill.vec_env import BatchedHoldAction, BatchedVecEnv
+
+    if sim_backend not in SIM_BACKENDS:
+        raise ValueError(f"sim_backend={sim_backend!r}; allowed {list(SIM_BACKENDS)}")
+    if num_envs < 1 or (sim_backend == "physx_cpu" and num_envs != 1):
+        raise ValueError(f"num_envs={num_envs}: allowed >= 1 with physx_cuda, 1 with physx_cpu (use make_policy_env processes on a CPU)")
+    kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
+    env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
+    if method == "ee_space":
+        return BatchedVecEnv(BatchedHoldAction(env, hold_steps))
+    return BatchedVecEnv(_tac_env(env, env_id, method, keypoints, priority_levels, hold_steps))
 
 
 def env_factory(**kwargs) -> Callable[[], gym.Env]:

@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "baselines"))
@@ -41,6 +42,23 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, learning_rate=0.0))
     with pytest.raises(ValueError, match="ent_coef=-0.1"):
         train_ppo.main(small_args(tmp_path, ent_coef=-0.1))
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="needs a CUDA GPU"):
+            train_ppo.main(small_args(tmp_path, sim_backend="physx_cuda"))
+
+
+def test_batched_sim_path_trains(tmp_path, monkeypatch):
+    """--sim-backend physx_cuda end to end, its batched env run on the CPU simulator (one env)
+    because this machine has no GPU: PPO trains on it, checkpoints and evaluates."""
+    import tac_maniskill.training as training
+
+    real = training.make_batched_vec_env
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(training, "make_batched_vec_env", lambda **kw: real(**{**kw, "sim_backend": "physx_cpu"}))
+    out = train_ppo.main(small_args(tmp_path, sim_backend="physx_cuda", num_envs=1))
+    state = json.loads((out / "state.json").read_text())
+    assert state["finished"] and state["timesteps"] == 480 and state["config"]["sim_backend"] == "physx_cuda"
+    assert (out / "final.zip").exists() and 0.0 <= state["evals"][-1]["success_rate"] <= 1.0
 
 
 def test_rollout_matches_the_papers_parallel_envs(tmp_path):
