@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
+from tac_maniskill.training import HoldAction
 from tac_maniskill.wrapper import _masked_update
 
 __all__ = ["BatchedHoldAction", "BatchedVecEnv"]
@@ -36,16 +37,10 @@ def _numpy(x: Any) -> Any:
     return np.asarray(x)
 
 
-class BatchedHoldAction(gym.Wrapper):
+class BatchedHoldAction(HoldAction):
     """Each (continuous, batched) action held for ``hold_steps`` control steps, rewards summed;
     an env whose episode ends during the hold keeps the observation, reward and flags of the
     step it ended on (the batched counterpart of ``training.HoldAction``)."""
-
-    def __init__(self, env: gym.Env, hold_steps: int):
-        super().__init__(env)
-        if hold_steps < 1:
-            raise ValueError(f"hold_steps={hold_steps} must be >= 1")
-        self.hold_steps = hold_steps
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
