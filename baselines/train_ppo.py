@@ -273,13 +273,9 @@ def _train(args: Args) -> Path:
     env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS,
                       priority_levels=args.priority_levels)
     if args.sim_backend == "physx_cuda":
-        from stable_baselines3.common.vec_env import VecMonitor
-
         from tac_maniskill.training import make_batched_vec_env
 
-        env_kwargs.pop("split")
-        venv = VecMonitor(make_batched_vec_env(num_envs=args.num_envs, sim_backend=args.sim_backend, split="train", **env_kwargs),
-                          info_keywords=("success",))
+        venv = make_batched_vec_env(num_envs=args.num_envs, sim_backend=args.sim_backend, **env_kwargs)
     else:
         fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
         venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)

@@ -237,10 +237,13 @@ def make_batched_vec_env(
 ):
     """``num_envs`` envs simulated in one batched ManiSkill env (GPU simulation) as an SB3
     VecEnv (``tac_maniskill.vec_env.BatchedVecEnv``), for one method: the batched counterpart of
-    ``num_envs`` :func:`make_policy_env` processes. Each parallel scene draws its own training
+    ``num_envs`` :func:`make_policy_env` processes, in SB3's ``VecMonitor`` (episode returns,
+    lengths and ``success``, as ``env_factory``'s ``Monitor``). Each parallel scene draws its own training
     variation once, when the env is built (a partial reset cannot rebuild scenes, so there is
     no reconfiguration); every reset draws a new pose. ``physx_cpu`` allows ``num_envs=1``
     only (ManiSkill's CPU simulator runs one scene per process)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
     from tac_maniskill.vec_env import BatchedHoldAction, BatchedVecEnv
 
     if sim_backend not in SIM_BACKENDS:
@@ -249,9 +252,8 @@ def make_batched_vec_env(
         raise ValueError(f"num_envs={num_envs}: allowed >= 1 with physx_cuda, 1 with physx_cpu (use make_policy_env processes on a CPU)")
     kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
     env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
-    if method == "ee_space":
-        return BatchedVecEnv(BatchedHoldAction(env, hold_steps))
-    return BatchedVecEnv(_tac_env(env, env_id, method, keypoints, priority_levels, hold_steps))
+    env = BatchedHoldAction(env, hold_steps) if method == "ee_space" else _tac_env(env, env_id, method, keypoints, priority_levels, hold_steps)
+    return VecMonitor(BatchedVecEnv(env), info_keywords=("success",))
 
 
 def env_factory(**kwargs) -> Callable[[], gym.Env]:

@@ -6,10 +6,10 @@ scenes at once and returns batched torch tensors. ``BatchedVecEnv`` turns such a
 wrapped in ``TACWrapper``, or in ``BatchedHoldAction`` for ``ee_space``) into what SB3's PPO
 expects: numpy observations / rewards / dones, and automatic resets of the envs whose episode
 ended (a partial ``reset(options={"env_idx": ...})``), with each finished episode's last
-observation in ``info["terminal_observation"]`` and Monitor-style ``info["episode"] = {"r", "l"}``
-(return and length of that env's episode) and ``info["success"]``.
+observation in ``info["terminal_observation"]`` and ``info["success"]`` every step. Episode
+returns and lengths are SB3's ``VecMonitor``'s job, as ``Monitor``'s in the per-process path.
 
-``training.make_batched_vec_env`` builds it for a task and method. It also runs on the CPU
+``training.make_batched_vec_env`` builds it (inside a ``VecMonitor``) for a task and method. It also runs on the CPU
 simulator with ``num_envs=1`` (ManiSkill's CPU backend simulates one scene per process), which
 is how the tests exercise it here.
 """
@@ -29,12 +29,8 @@ from tac_maniskill.wrapper import _masked_update
 __all__ = ["BatchedHoldAction", "BatchedVecEnv"]
 
 
-def _numpy(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {k: _numpy(v) for k, v in x.items()}
-    if isinstance(x, torch.Tensor):
-        return x.detach().cpu().numpy()
-    return np.asarray(x)
+def _numpy(x: Any) -> np.ndarray:
+    return x.detach().cpu().numpy() if isinstance(x, torch.Tensor) else np.asarray(x)
 
 
 class BatchedHoldAction(HoldAction):
@@ -71,8 +67,6 @@ class BatchedVecEnv(VecEnv):
         self.env = env
         self._seed: int | None = None
         self._actions: np.ndarray | None = None
-        self._returns = np.zeros(num_envs, dtype=np.float64)
-        self._lengths = np.zeros(num_envs, dtype=np.int64)
 
     # ------------------------------------------------------------------ VecEnv API
     def seed(self, seed: int | None = None):
@@ -82,8 +76,6 @@ class BatchedVecEnv(VecEnv):
     def reset(self):
         obs, _ = self.env.reset(seed=self._seed)
         self._seed = None
-        self._returns[:] = 0
-        self._lengths[:] = 0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         return self._obs(obs)
 
@@ -103,8 +95,6 @@ class BatchedVecEnv(VecEnv):
         term = _numpy(terminated).astype(bool).reshape(self.num_envs)
         trunc = _numpy(truncated).astype(bool).reshape(self.num_envs)
         done = term | trunc
-        self._returns += reward_np
-        self._lengths += 1
         success = _numpy(info["success"]).astype(bool).reshape(self.num_envs) if "success" in info else np.zeros(self.num_envs, bool)
         infos: list[dict] = [{"success": bool(success[i])} for i in range(self.num_envs)]
         if done.any():
@@ -112,11 +102,8 @@ class BatchedVecEnv(VecEnv):
             for i in rows:
                 infos[i]["terminal_observation"] = obs_np[i].copy()
                 infos[i]["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-                infos[i]["episode"] = {"r": float(self._returns[i]), "l": int(self._lengths[i])}
             new_obs, _ = self.env.reset(options={"env_idx": torch.as_tensor(rows, device=self.env.get_wrapper_attr("device"))})
             obs_np[rows] = self._obs(new_obs)[rows]
-            self._returns[rows] = 0
-            self._lengths[rows] = 0
         return obs_np, reward_np, done, infos
 
     def close(self) -> None:

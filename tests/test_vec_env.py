@@ -1,5 +1,6 @@
-"""The batched-env path of training (GPU simulation): BatchedHoldAction and BatchedVecEnv on a
-toy batched env with several envs (auto-resets, terminal observations, episode returns), and
+"""The batched-env path of training (GPU simulation): BatchedHoldAction and BatchedVecEnv (in
+SB3's VecMonitor, as training uses it) on a toy batched env with several envs (auto-resets,
+terminal observations, episode returns), and
 make_batched_vec_env on ManiSkill's CPU simulator (one env: what this machine can run)."""
 
 from __future__ import annotations
@@ -56,8 +57,10 @@ def test_hold_sums_rewards_and_freezes_finished_envs():
 
 
 def test_vec_env_resets_finished_envs_and_reports_their_episodes():
+    from stable_baselines3.common.vec_env import VecMonitor
+
     base = CountingEnv((3, 5, 8))
-    venv = BatchedVecEnv(BatchedHoldAction(base, hold_steps=1))
+    venv = VecMonitor(BatchedVecEnv(BatchedHoldAction(base, hold_steps=1)), info_keywords=("success",))
     venv.seed(7)
     obs = venv.reset()
     assert obs.shape == (3, 2) and obs.dtype == np.float32
@@ -70,7 +73,7 @@ def test_vec_env_resets_finished_envs_and_reports_their_episodes():
             assert infos[i]["terminal_observation"][0] == base.lengths[i]  # the last obs of the finished episode
             assert obs[i, 0] == 0  # ... and the next episode's first
             assert infos[i]["success"] and not infos[i]["TimeLimit.truncated"]
-            episodes.setdefault(int(i), []).append((step, infos[i]["episode"]))
+            episodes.setdefault(int(i), []).append((step, {k: infos[i]["episode"][k] for k in ("r", "l")}))
         assert all("episode" not in infos[i] for i in np.flatnonzero(~done))
     assert episodes[0] == [(3, {"r": 1.5, "l": 3}), (6, {"r": 1.5, "l": 3}), (9, {"r": 1.5, "l": 3})]
     assert episodes[1] == [(5, {"r": 2.5, "l": 5}), (10, {"r": 2.5, "l": 5})]
