@@ -182,7 +182,7 @@ def annotate(family: str, args: Args) -> Path:
             save_reference(first, out)
         print(f"{family}: view {view} added to {out / 'reference_pixels.json'} (views: {first.more_views})")
     else:
-        if (Path(out) / "reference_pixels.json").is_file():
+        if (out / "reference_pixels.json").is_file():
             ref.more_views = load_reference(out, family=family).more_views  # re-annotating the first view keeps the others
         path = save_reference(ref, out)
     print(f"{family}: {path}  pixels {pixels.tolist()}  surface gaps (m) {[e.get('surface_gap_m') for e in extra]}")

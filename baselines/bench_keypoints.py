@@ -221,10 +221,11 @@ SAME_SETTINGS = ("seeds", "variations", "split", "first_variation", "checkpoint_
 
 def main(args: Args) -> dict:
     torch.set_num_threads(args.threads)
-    if args.update and args.out.exists():
-        old = json.loads(args.out.read_text()).get("settings", {})
-        now = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
-        differ = {k: (old.get(k), now[k]) for k in SAME_SETTINGS if k in old and old[k] != now[k]}
+    settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
+    old = json.loads(args.out.read_text()) if args.update and args.out.exists() else None
+    if old is not None:
+        before = old.get("settings", {})
+        differ = {k: (before[k], settings[k]) for k in SAME_SETTINGS if k in before and before[k] != settings[k]}
         if differ:
             raise SystemExit(f"--update: {args.out} was measured with other settings {differ} (old, now); write another --out")
     results = {}
@@ -243,11 +244,9 @@ def main(args: Args) -> dict:
             print(f"    {name:18s} within_2cm {kp['within_2cm']:.3f}  median {kp['median_cm']:.2f} cm   oracle median {r['oracle_per_keypoint'][name]['median_cm']:.2f} cm")
         if args.figures:
             figure(label, provider, samples, args.figure_dir / f"{label.replace('/', '_').replace('TAC-', '')}.png")
-    settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(args).items()}
     for r in results.values():
         r["measured_with"] = {"groups": settings["groups"], "date": time.strftime("%Y-%m-%d")}
-    if args.update and args.out.exists():
-        old = json.loads(args.out.read_text())
+    if old is not None:
         results = {**old.get("results", {}), **results}
         settings["groups"] = list(results)
     doc = {"settings": settings, "torch_threads": torch.get_num_threads(), "results": results}
