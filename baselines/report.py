@@ -177,7 +177,7 @@ def plot_curves(runs: dict, out: Path) -> list[Path]:
 
     paths = []
     for env_id, methods in runs.items():
-        fig, ax = plt.subplots(figsize=(5, 3.5))
+        fig, ax = plt.subplots(figsize=(8, 3.5))
         for method, seeds in sorted(methods.items()):
             steps = sorted({e["env_steps"] for s in seeds for e in s})
             curves = np.array([np.interp(steps, [e["env_steps"] for e in s], [e["success_rate"] for e in s]) for s in seeds])
@@ -188,10 +188,10 @@ def plot_curves(runs: dict, out: Path) -> list[Path]:
         ax.set_ylabel("success on held-out variations")
         ax.set_ylim(-0.02, 1.02)
         ax.set_title(env_id)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))  # beside the axes, off the curves
         fig.tight_layout()
         path = out / f"curves_{env_id}.png"
-        fig.savefig(path, dpi=130)
+        fig.savefig(path, dpi=130, bbox_inches="tight")
         plt.close(fig)
         paths.append(path)
     return paths
