@@ -83,6 +83,10 @@ class Args:
     """compose at most this many controllers per policy step (default: the script's own levels);
     a longer plan is sent in chunks of this size on successive policy steps, round robin — what a
     policy with fewer priority levels would have to do"""
+    controller_set: str = "keypoints+axes"
+    """the wrapper's controller set: keypoints+axes, or manual (TAC Manual's hand-chosen
+    controllers: whether they can carry the plan; a plan controller the set lacks is a
+    ValueError naming it)"""
     single_keypoint: bool = False
     """door only: the plan with the single keypoint handle_top (the controller set of the
     single-keypoint policy that learned keypoints are evaluated with)"""
@@ -237,6 +241,7 @@ class SingleKeypointDoorScript(DoorScript):
     TURN = "curl(-x_obj)"
 
 
+CONTROLLER_SETS = ("keypoints+axes", "manual")
 SCRIPTS = {"button_press": ButtonScript, "block_tumble": BlockScript, "door_open": DoorScript}
 SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_top")}
 
@@ -253,7 +258,7 @@ def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
     env = gym.make(args.env_id, **kwargs)
     script, keypoints = script_for(args)
     levels = args.max_levels or script.levels
-    return TACWrapper(env, "keypoints+axes", keypoints, priority_levels=levels, hold_steps=args.hold_steps)
+    return TACWrapper(env, args.controller_set, keypoints, priority_levels=levels, hold_steps=args.hold_steps)
 
 
 def script_for(args: Args) -> tuple[type, str]:
@@ -324,6 +329,10 @@ def main(args: Args) -> dict:
         raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
     if args.max_levels is not None and args.max_levels < 1:
         raise ValueError(f"--max-levels {args.max_levels}: allowed None or an integer >= 1")
+    if args.controller_set not in CONTROLLER_SETS:
+        raise ValueError(f"--controller-set {args.controller_set!r}: allowed {list(CONTROLLER_SETS)}")
+    if args.single_keypoint and args.controller_set != "keypoints+axes":
+        raise ValueError(f"--single-keypoint plans over the keypoints+axes set, not --controller-set {args.controller_set!r}")
     script_cls, keypoints = script_for(args)
     probe = make_env(args, 0, render=False)
     n_var = len(probe.unwrapped.specs)
@@ -346,7 +355,7 @@ def main(args: Args) -> dict:
         "env_id": args.env_id,
         "split": args.split,
         "handle_family": args.handle_family,
-        "controllers": "keypoints+axes",
+        "controllers": args.controller_set,
         "keypoints": keypoints,
         "num_controllers": len(probe.controllers),
         "priority_levels": args.max_levels or script.levels,

@@ -56,6 +56,19 @@ def test_door_opens_with_two_levels(tmp_path):
     assert result["success_rate"] == 1.0, result["results"]
 
 
+def test_manual_door_set_carries_the_two_level_plan(tmp_path):
+    """TAC (Manual)'s door controllers can do what the plan does two at a time: on variations
+    6 and 12 the plan without the sideways line-up (the paper's 8 controllers) failed."""
+    result = main(Args(env_id="TAC-DoorOpen-v1", split="test", out=tmp_path / "r.json", variations=[6, 12], max_levels=2,
+                       controller_set="manual"))
+    assert result["controllers"] == "manual" and result["num_controllers"] == 9
+    assert result["success_rate"] == 1.0, result["results"]
+    with pytest.raises(ValueError, match="--controller-set 'axes'"):
+        main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "b.json", controller_set="axes"))
+    with pytest.raises(ValueError, match="unknown controller 'force\\(y_obj\\)@kp2' in the manual set"):
+        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", variations=[2], controller_set="manual"))
+
+
 def test_single_keypoint_door_plan_opens_config_b(tmp_path):
     """One keypoint (handle_top) and curls about the handle frame's origin open even the
     config_b handles, whose root is too tall to grasp: the plan the single-keypoint policy

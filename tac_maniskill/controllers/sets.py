@@ -38,7 +38,8 @@ that the counts come out as in Table II:
   30 controllers in all.
 
 **TAC (Manual)** uses hand-chosen controllers with the env's ground-truth semantic points as
-targets (``ground_truth_targets``): button 5, tumble 10, door 8. **TAC (Keypoints)** is the
+targets (``ground_truth_targets``): button 5, tumble 10, door 9 (the paper's Table II: 8; see
+:func:`manual_set`). **TAC (Keypoints)** is the
 same list with the targets taken from the keypoint provider (the paper reuses the manual axes
 with inferred keypoints), so with the ground-truth provider the two coincide.
 """
@@ -159,6 +160,7 @@ def _manual_controllers(task: str, g: Gains) -> list[ControllerSpec]:
         _gripper(GRIPPER_CLOSED),
         _pos(3, None, g),  # reach the lever near its tip (handle_top)
         _force(O["z"], g, kp=3),  # rise to the lever's height
+        _force(O["y"], g, kp=3),  # and line up with it sideways before reaching in
         _rot(E["z"], -O["y"], g),  # point along the lever toward the spindle ...
         _rot(E["y"], O["z"], g),  # ... with the fingers opening across it (they take it from the side)
         _curl(0, -O["x"], g),  # turn the lever tip down about the spindle
@@ -167,7 +169,12 @@ def _manual_controllers(task: str, g: Gains) -> list[ControllerSpec]:
 
 
 def manual_set(task: str) -> ControllerSet:
-    """TAC (Manual): hand-chosen controllers, ground-truth targets (button 5, tumble 10, door 8)."""
+    """TAC (Manual): hand-chosen controllers, ground-truth targets (button 5, tumble 10, door 9).
+
+    The door has one more than the paper's 8, the sideways line-up with the lever
+    (``force(y_obj)@kp3``): the scripted door plan cut to 2 levels and kept to the other 8
+    opened 9 of the 15 held-out doors (a scratch variant of ``scripted_tac.py``), through
+    these 9 it opens 15 of 15 (``scripted_tac.py --controller-set manual --max-levels 2``)."""
     _check_task(task)
     return ControllerSet(
         "manual",
