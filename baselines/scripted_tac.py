@@ -183,6 +183,15 @@ class BlockScript(Script):
         }[self.phase]
 
 
+class ManualBlockScript(BlockScript):
+    """The block plan through TAC (Manual)'s block set, which lines up sideways with a position
+    attractor (``pos(y_obj)@kp2``) instead of a force controller."""
+
+    def controllers(self, v):
+        names = super().controllers(v)
+        return tuple(f"pos(y_obj)@kp{self.EDGE}" if n == f"force(y_obj)@kp{self.EDGE}" else n for n in names)
+
+
 class DoorScript(Script):
     levels = 4
     first = "orient"
@@ -243,6 +252,7 @@ class SingleKeypointDoorScript(DoorScript):
 
 CONTROLLER_SETS = ("keypoints+axes", "manual")
 SCRIPTS = {"button_press": ButtonScript, "block_tumble": BlockScript, "door_open": DoorScript}
+MANUAL_SCRIPTS = {"block_tumble": ManualBlockScript}  # tasks whose plan needs other names in the manual set
 SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_top")}
 
 
@@ -268,6 +278,8 @@ def script_for(args: Args) -> tuple[type, str]:
         if task not in SINGLE_KEYPOINT:
             raise ValueError(f"--single-keypoint: allowed only for {[e for e, t in TASK_OF_ENV.items() if t in SINGLE_KEYPOINT]}, not {args.env_id}")
         return SINGLE_KEYPOINT[task]
+    if args.controller_set == "manual" and task in MANUAL_SCRIPTS:
+        return MANUAL_SCRIPTS[task], "ground_truth"
     return SCRIPTS[task], "ground_truth"
 
 

@@ -29,8 +29,8 @@ from tac_maniskill.controllers import (
 )
 from tac_maniskill.controllers.sets import KEYPOINT_NAMES
 
-# the paper's Table II, except the manual door set: 9, not 8 (see manual_set)
-SIZES = {"button_press": (5, 14, 2), "block_tumble": (10, 40, 10), "door_open": (9, 51, 4)}
+# the paper's Table II, except the manual block and door sets: 11 and 9, not 10 and 8 (see manual_set)
+SIZES = {"button_press": (5, 14, 2), "block_tumble": (11, 40, 10), "door_open": (9, 51, 4)}
 
 NAME = re.compile(
     r"^(pos\((err|-?[xyz]_(w|obj))\)@kp\d+"

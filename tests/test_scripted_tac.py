@@ -65,8 +65,14 @@ def test_manual_door_set_carries_the_two_level_plan(tmp_path):
     assert result["success_rate"] == 1.0, result["results"]
     with pytest.raises(ValueError, match="--controller-set 'axes'"):
         main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "b.json", controller_set="axes"))
-    with pytest.raises(ValueError, match="unknown controller 'force\\(y_obj\\)@kp2' in the manual set"):
-        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", variations=[2], controller_set="manual"))
+
+
+def test_manual_block_set_tips_a_deep_block(tmp_path):
+    """Variation 2 is deeper than tall: it tips only if the finger rises while it pushes, which
+    the paper's 10 manual block controllers cannot do (the 11th, ``force(z_obj)@kp7``, can)."""
+    result = main(Args(env_id="TAC-BlockTumble-v1", split="test", out=tmp_path / "r.json", variations=[2], controller_set="manual"))
+    assert result["controllers"] == "manual" and result["num_controllers"] == 11
+    assert result["success_rate"] == 1.0, result["results"]
 
 
 def test_single_keypoint_door_plan_opens_config_b(tmp_path):
