@@ -4,7 +4,9 @@ Each task has a small state machine that picks, every policy step, an ordered tu
 controllers *by name* from the Keypoints+Axes set (ground-truth keypoints) and sends it through
 :class:`tac_maniskill.TACWrapper`; the phase changes read the simulator state (TCP pose,
 keypoints, handle and door angles). It shows that the wrapper's action space can do each
-task; it is not a learned policy.
+task; it is not a learned policy. ``--controller-set manual`` sends the same plans through
+TAC (Manual)'s sets instead (the block's lines up sideways with ``pos(y_obj)@kp2``), to check
+that those sets can do the task too.
 
     python baselines/scripted_tac.py --env-id TAC-DoorOpen-v1 --split test --out door.json \\
         --video-dir videos --variations 0 1 2

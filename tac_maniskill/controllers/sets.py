@@ -173,8 +173,9 @@ def manual_set(task: str) -> ControllerSet:
     """TAC (Manual): hand-chosen controllers, ground-truth targets (button 5, tumble 11, door 9).
 
     The block has one more than the paper's 10, the rise toward the top while pushing
-    (``force(z_obj)@kp7``): the scripted block plan kept to the other 10 tipped 6 of the 15
-    held-out blocks (the deep ones slide), through these 11 it tips 15 of 15.
+    (``force(z_obj)@kp7``): the scripted block plan kept to the other 10 (a scratch variant of
+    ``scripted_tac.py``) tipped 6 of the 15 held-out blocks (the deep ones slide), through
+    these 11 it tips 15 of 15 (``scripted_tac.py --controller-set manual``).
 
     The door has one more than the paper's 8, the sideways line-up with the lever
     (``force(y_obj)@kp3``): the scripted door plan cut to 2 levels and kept to the other 8
