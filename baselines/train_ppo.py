@@ -90,6 +90,12 @@ class Args:
     collects n_steps x k / num_envs steps. On the block (10 descriptor keypoints, 60k steps,
     2 processes) --rollout-envs 20 ended at 0.0 held-out success (0.07-0.4 on the way), the
     default at 0.2 (0-0.4): no gain, so the default keeps the more frequent updates."""
+    minibatch_size: Optional[int] = None
+    """samples per PPO minibatch; default the paper's split of an update's samples into
+    n_minibatches (Table III: 30, door 40). The paper's ~20 envs gave minibatches of 80 samples;
+    with 1 env process the default split leaves 4 (door 6), and SB3 normalises the advantages
+    within each minibatch. Like --rollout-envs it is not part of the run's label: give such runs
+    their own --run-dir. Must divide the update's samples (n_steps x num_envs)."""
     resume: bool = False
     force: bool = False
     device: str = "cpu"
@@ -137,6 +143,11 @@ def _validate(args: Args) -> int:
         raise ValueError(f"ent_coef={args.ent_coef} must be >= 0")
     if args.rollout_envs < 0:
         raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
+    if args.minibatch_size is not None:
+        batch = rollout_n_steps(PAPER_PPO[args.env_id].n_steps, args.rollout_envs, args.num_envs) * args.num_envs
+        if not 1 < args.minibatch_size <= batch or batch % args.minibatch_size:
+            raise ValueError(f"minibatch_size={args.minibatch_size}: allowed a divisor > 1 of the update's {batch} samples "
+                             f"(n_steps x num_envs)")
     if args.checkpoint_every <= 0 or args.eval_every <= 0:
         raise ValueError("checkpoint_every and eval_every must be positive")
     if args.init_from is not None and not args.init_from.is_file():
@@ -302,7 +313,7 @@ def _train(args: Args) -> Path:
             venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=hp.gamma)
             policy_kwargs = dict(features_extractor_class=RunningObsNorm)
         model = PPO(
-            "MlpPolicy", venv, policy_kwargs=policy_kwargs, n_steps=n_steps, batch_size=max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
+            "MlpPolicy", venv, policy_kwargs=policy_kwargs, n_steps=n_steps, batch_size=args.minibatch_size or max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
             gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
             vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=args.learning_rate if args.learning_rate is not None else hp.learning_rate, seed=args.seed,
             tensorboard_log=str(out / "tb"), device=args.device, verbose=0,

@@ -38,6 +38,12 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, total_steps=0))
     with pytest.raises(ValueError, match="rollout_envs=-1"):
         train_ppo.main(small_args(tmp_path, rollout_envs=-1))
+    with pytest.raises(ValueError, match=r"minibatch_size=7: allowed a divisor > 1 of the update's 120 samples"):
+        train_ppo.main(small_args(tmp_path, minibatch_size=7))
+    with pytest.raises(ValueError, match="minibatch_size=1"):
+        train_ppo.main(small_args(tmp_path, minibatch_size=1))
+    with pytest.raises(ValueError, match="minibatch_size=960"):
+        train_ppo.main(small_args(tmp_path, minibatch_size=960, rollout_envs=4))
     with pytest.raises(ValueError, match="learning_rate=0.0 must be positive"):
         train_ppo.main(small_args(tmp_path, learning_rate=0.0))
     with pytest.raises(ValueError, match="ent_coef=-0.1"):
@@ -70,6 +76,14 @@ def test_rollout_matches_the_papers_parallel_envs(tmp_path):
 
     model = PPO.load(out / "final.zip", device="cpu")
     assert model.n_steps == 480 and model.batch_size == 480 // 30
+
+
+def test_minibatch_size_overrides_the_papers_split(tmp_path):
+    from stable_baselines3 import PPO
+
+    out = train_ppo.main(small_args(tmp_path, minibatch_size=60, total_steps=240, eval_every=240))
+    model = PPO.load(out / "final.zip", device="cpu")
+    assert model.n_steps == 120 and model.batch_size == 60  # the paper's split of 120 samples would be 4
 
 
 def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
