@@ -95,7 +95,9 @@ class Args:
     n_minibatches (Table III: 30, door 40). The paper's ~20 envs gave minibatches of 80 samples;
     with 1 env process the default split leaves 4 (door 6), and SB3 normalises the advantages
     within each minibatch. Like --rollout-envs it is not part of the run's label: give such runs
-    their own --run-dir. Must divide the update's samples (n_steps x num_envs)."""
+    their own --run-dir. Must divide the update's samples (n_steps x num_envs). On the block
+    (Keypoints+Axes, 1 process, 60k steps, 5 seeds) 60 samples gave 0.333 held-out greedy
+    success against 0.040 with the default split."""
     resume: bool = False
     force: bool = False
     device: str = "cpu"
