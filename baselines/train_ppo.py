@@ -121,6 +121,12 @@ def run_path(args: Args) -> Path:
     return args.run_dir / args.env_id / label / f"seed{args.seed}"
 
 
+def _rollout(args: Args) -> tuple[int, int]:
+    """``(n_steps per env process, samples per PPO update)`` of a run."""
+    n_steps = rollout_n_steps(PAPER_PPO[args.env_id].n_steps, args.rollout_envs, args.num_envs)
+    return n_steps, n_steps * args.num_envs
+
+
 def _validate(args: Args) -> int:
     check_env_id(args.env_id)
     check_method(args.method)
@@ -146,7 +152,7 @@ def _validate(args: Args) -> int:
     if args.rollout_envs < 0:
         raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
     if args.minibatch_size is not None:
-        batch = rollout_n_steps(PAPER_PPO[args.env_id].n_steps, args.rollout_envs, args.num_envs) * args.num_envs
+        _, batch = _rollout(args)
         if not 1 < args.minibatch_size <= batch or batch % args.minibatch_size:
             raise ValueError(f"minibatch_size={args.minibatch_size}: allowed a divisor > 1 of the update's {batch} samples "
                              f"(n_steps x num_envs)")
@@ -293,8 +299,7 @@ def _train(args: Args) -> Path:
         fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
         venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
     venv.seed(args.seed)
-    n_steps = rollout_n_steps(hp.n_steps, args.rollout_envs, args.num_envs)
-    batch = n_steps * args.num_envs
+    n_steps, batch = _rollout(args)
     ckpt = out / "checkpoints" / "latest.zip"
     if args.resume and ckpt.exists():
         state = json.loads(state_path.read_text())
