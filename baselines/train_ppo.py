@@ -92,7 +92,7 @@ class Args:
     default at 0.2 (0-0.4): no gain, so the default keeps the more frequent updates."""
     minibatch_size: Optional[int] = None
     """samples per PPO minibatch; default the paper's split of an update's samples into
-    n_minibatches (Table III: 30, door 40). The paper's ~20 envs gave minibatches of 80 samples;
+    n_minibatches (Table III: 30, door 40). The paper's ~20 envs gave minibatches of 80 samples (door 120);
     with 1 env process the default split leaves 4 (door 6), and SB3 normalises the advantages
     within each minibatch. Like --rollout-envs it is not part of the run's label: give such runs
     their own --run-dir. Must divide the update's samples (n_steps x num_envs). On the block
