@@ -94,8 +94,8 @@ class Args:
     """samples per PPO minibatch; default the paper's split of an update's samples into
     n_minibatches (Table III: 30, door 40). The paper's ~20 envs gave minibatches of 80 samples (door 120);
     with 1 env process the default split leaves 4 (door 6), and SB3 normalises the advantages
-    within each minibatch. Like --rollout-envs it is not part of the run's label: give such runs
-    their own --run-dir. Must divide the update's samples (n_steps x num_envs). On the block
+    within each minibatch. Such runs are filed as ``<label>-mb<n>``. Must divide the update's
+    samples (n_steps x num_envs). On the block
     (Keypoints+Axes, 1 process, 60k steps, 5 seeds) 60 samples gave 0.333 held-out greedy
     success against 0.040 with the default split."""
     resume: bool = False
@@ -117,7 +117,8 @@ class Args:
 
 
 def run_path(args: Args) -> Path:
-    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize, init=args.init_from is not None)
+    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize,
+                         init=args.init_from is not None, minibatch_size=args.minibatch_size)
     return args.run_dir / args.env_id / label / f"seed{args.seed}"
 
 

@@ -44,11 +44,12 @@ DEFAULT_KEYPOINTS = "descriptor"
 
 
 def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | None = None, priority_levels: int | None = None,
-                 normalize: bool = False, init: bool = False) -> str:
+                 normalize: bool = False, init: bool = False, minibatch_size: int | None = None) -> str:
     """The name a run is filed and reported under: the method, with ``-<provider>`` appended
     when a keypoint method uses another provider than the default (e.g.
     ``tac_keypoints_axes-ground_truth``), ``-L<n>`` when a TAC method composes another number
-    of priority levels than the task's default (:data:`PRIORITY_LEVELS`), ``-norm`` when
+    of priority levels than the task's default (:data:`PRIORITY_LEVELS`), ``-mb<n>`` when PPO
+    took minibatches of n samples instead of the paper's split (``train_ppo --minibatch-size``), ``-norm`` when
     PPO normalised observations and rewards (``train_ppo --normalize``) and ``-init`` when PPO
     started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone)."""
     check_method(method)
@@ -57,6 +58,8 @@ def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | 
         label += f"-{keypoints}"
     if method != "ee_space" and priority_levels is not None and env_id is not None and priority_levels != PRIORITY_LEVELS[env_id]:
         label += f"-L{priority_levels}"
+    if minibatch_size is not None:
+        label += f"-mb{minibatch_size}"
     if normalize:
         label += "-norm"
     if init:
@@ -70,6 +73,7 @@ class MethodLabel(NamedTuple):
     priority_levels: int | None  #: None: the task's default
     normalize: bool
     init: bool
+    minibatch_size: int | None = None  #: None: the paper's split (PPOSettings.n_minibatches)
 
 
 def parse_method_label(label: str) -> MethodLabel:
@@ -81,6 +85,9 @@ def parse_method_label(label: str) -> MethodLabel:
         flags[flag] = bool(parts) and parts[-1] == flag
         if flags[flag]:
             parts.pop()
+    minibatch = None
+    if parts and parts[-1][:2] == "mb" and parts[-1][2:].isdigit():
+        minibatch = int(parts.pop()[2:])
     levels = None
     if parts and parts[-1][:1] == "L" and parts[-1][1:].isdigit():
         levels = int(parts.pop()[1:])
@@ -90,7 +97,7 @@ def parse_method_label(label: str) -> MethodLabel:
     if keypoints and method not in KEYPOINT_METHODS:
         raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
     return MethodLabel(method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels,
-                       flags["norm"], flags["init"])
+                       flags["norm"], flags["init"], minibatch)
 
 
 @dataclass(frozen=True)
