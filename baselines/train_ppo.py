@@ -95,9 +95,12 @@ class Args:
     n_minibatches (Table III: 30, door 40). The paper's ~20 envs gave minibatches of 80 samples (door 120);
     with 1 env process the default split leaves 4 (door 6), and SB3 normalises the advantages
     within each minibatch. Such runs are filed as ``<label>-mb<n>``. Must divide the update's
-    samples (n_steps x num_envs). On the block
-    (Keypoints+Axes, 1 process, 60k steps, 5 seeds) 60 samples gave 0.333 held-out greedy
-    success against 0.040 with the default split."""
+    samples (n_steps x num_envs). With 1 process, 60 samples (block) or 120 (door) make 8
+    gradient steps per update instead of 120 (door 160): about the paper's gradient steps per
+    sample, but each update then barely moves the policy (approx KL <= 0.003, no clipping) and
+    the door learned slower (no success at 100k steps, 2 methods). On the block (Keypoints+Axes,
+    60k steps, 5 seeds) 60 samples gave 0.333 held-out greedy success against 0.040 with the
+    default split; the default stays (README, "Session 10 runs")."""
     resume: bool = False
     force: bool = False
     device: str = "cpu"
