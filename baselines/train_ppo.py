@@ -80,7 +80,8 @@ class Args:
     priority_levels: Optional[int] = None
     """TAC methods: controllers composed per step; default the task's (training.PRIORITY_LEVELS)"""
     ent_coef: Optional[float] = None
-    """entropy bonus; default the paper's (Table III: 0.01)"""
+    """entropy bonus; default the paper's (Table III: 0.01). Not part of the run's label (nor are
+    --learning-rate and --rollout-envs): give runs that change them their own --run-dir"""
     learning_rate: Optional[float] = None
     """Adam step size; default the paper's (Table III: 2.5e-4)"""
     rollout_envs: int = 0
