@@ -98,7 +98,7 @@ class Args:
     within each minibatch. Such runs are filed as ``<label>-mb<n>``. Must divide the update's
     samples (n_steps x num_envs). With 1 process, 60 samples (block) or 120 (door) make 8
     gradient steps per update instead of 120 (door 160): about the paper's gradient steps per
-    sample, but each update then barely moves the policy (approx KL <= 0.003, no clipping) and
+    sample, but each update then barely moves the policy (approx KL <= 0.004, clip fraction <= 0.02) and
     the door learned slower (no success at 100k steps, 2 methods). On the block (Keypoints+Axes,
     60k steps, 5 seeds) 60 samples gave 0.333 held-out greedy success against 0.040 with the
     default split; the default stays (README, "Session 10 runs")."""
