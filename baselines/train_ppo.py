@@ -346,7 +346,7 @@ def _train(args: Args) -> Path:
     write_json(state_path, state)
     write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
                                     "priority_levels": args.priority_levels, "normalize": args.normalize,
-                                    "env_steps": int(model.num_timesteps)})
+                                    "minibatch_size": args.minibatch_size, "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
     return out

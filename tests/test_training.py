@@ -83,6 +83,7 @@ def test_minibatch_size_overrides_the_papers_split(tmp_path):
 
     out = train_ppo.main(small_args(tmp_path, minibatch_size=60, total_steps=240, eval_every=240))
     assert out.parent.name.endswith("-mb60")  # filed apart from the paper-split runs
+    assert json.loads((out / "final.json").read_text())["minibatch_size"] == 60  # shipped beside the policy by ship.py
     model = PPO.load(out / "final.zip", device="cpu")
     assert model.n_steps == 120 and model.batch_size == 60  # the paper's split of 120 samples would be 4
 
