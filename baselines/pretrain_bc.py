@@ -40,6 +40,7 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from scripted_tac import TASK_OF_ENV, Args as ScriptArgs, run_episode, script_for
+from tac_maniskill.demo_ppo import demo_losses
 from tac_maniskill.training import PAPER_PPO, PRIORITY_LEVELS, check_keypoints, evaluate_policy, make_policy_env, write_json
 from tac_maniskill.wrapper import SB3Env
 
@@ -194,9 +195,7 @@ def fit(model, demos: dict, args: Args, tag: str = "bc") -> dict:
     step = 0
     for epoch in tqdm(range(args.epochs), desc="behaviour cloning"):
         for b in np.array_split(rng.permutation(train_idx), max(1, len(train_idx) // args.batch_size)):
-            values, log_prob, _ = policy.evaluate_actions(obs[b], act[b])
-            pi_loss = -log_prob.mean()
-            v_loss = torch.nn.functional.mse_loss(values.flatten(), ret[b])
+            pi_loss, v_loss = demo_losses(policy, obs[b], act[b], ret[b])
             opt.zero_grad()
             (pi_loss + 0.5 * v_loss).backward()
             opt.step()

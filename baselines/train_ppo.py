@@ -118,11 +118,20 @@ class Args:
     policy, baselines/pretrain_bc.py) instead of a random initialisation; its observation and
     action spaces must be this run's. The run is evaluated once before training (0 steps) and
     filed as ``<label>-init`` (pass the same --init-from with --resume)"""
+    demos: Optional[Path] = None
+    """a ``.demos.npz`` of the scripted plan (written by baselines/pretrain_bc.py beside its
+    clone): every PPO update is followed by one epoch of behaviour cloning on it, its loss
+    weighted --demo-coef x --demo-decay^k at the k-th update (DAPG-style fine-tuning,
+    tac_maniskill.demo_ppo; TAC methods). Filed as ``<label>-demos`` (pass the same --demos with --resume)"""
+    demo_coef: float = 1.0
+    """weight of the demonstrations' negative log-likelihood (with --demos)"""
+    demo_decay: float = 1.0
+    """per-update factor on --demo-coef, in (0, 1] (1: a constant weight)"""
 
 
 def run_path(args: Args) -> Path:
     label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize,
-                         init=args.init_from is not None, minibatch_size=args.minibatch_size)
+                         init=args.init_from is not None, minibatch_size=args.minibatch_size, demos=args.demos is not None)
     return args.run_dir / args.env_id / label / f"seed{args.seed}"
 
 
@@ -165,6 +174,15 @@ def _validate(args: Args) -> int:
         raise ValueError("checkpoint_every and eval_every must be positive")
     if args.init_from is not None and not args.init_from.is_file():
         raise FileNotFoundError(f"--init-from {args.init_from}: no such file (an SB3 .zip)")
+    if args.demos is not None:
+        if args.method == "ee_space":
+            raise ValueError("--demos: the demonstrations are TAC controller choices; ee_space has continuous actions")
+        if not args.demos.is_file():
+            raise FileNotFoundError(f"--demos {args.demos}: no such file (a .demos.npz from baselines/pretrain_bc.py)")
+        if args.normalize:
+            raise ValueError("--demos with --normalize: the demonstrations' observations are raw; use one or the other")
+        if args.demo_coef < 0 or not 0 < args.demo_decay <= 1:
+            raise ValueError(f"demo_coef={args.demo_coef} must be >= 0 and demo_decay={args.demo_decay} in (0, 1]")
     if args.init_from is not None and args.normalize:
         raise ValueError("--init-from with --normalize: the initial policy has no observation statistics; use one or the other")
     return total
@@ -290,8 +308,12 @@ def _train(args: Args) -> Path:
     out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path = out / "state.json"
 
-    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    if args.demos is not None:
+        from tac_maniskill.demo_ppo import PPOWithDemos as PPO
+    else:
+        from stable_baselines3 import PPO
 
     hp = PAPER_PPO[args.env_id]
     env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS,
@@ -304,6 +326,15 @@ def _train(args: Args) -> Path:
         fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
         venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
     venv.seed(args.seed)
+    demos = None
+    if args.demos is not None:  # checked before the run writes its state
+        from tac_maniskill.demo_ppo import load_demonstrations
+
+        try:
+            demos = load_demonstrations(args.demos, venv.observation_space, venv.action_space)
+        except ValueError:
+            venv.close()
+            raise
     n_steps, batch = _rollout(args)
     ckpt = out / "checkpoints" / "latest.zip"
     if args.resume and ckpt.exists():
@@ -333,6 +364,8 @@ def _train(args: Args) -> Path:
         if args.init_from is not None:
             init_weights(model, args.init_from)
         write_json(state_path, state)
+    if demos is not None:
+        model.attach_demonstrations(*demos, args.demo_coef, args.demo_decay)
     state.setdefault("start_time", time.time())
     remaining = total - model.num_timesteps
     if remaining > 0:
@@ -346,7 +379,8 @@ def _train(args: Args) -> Path:
     write_json(state_path, state)
     write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
                                     "priority_levels": args.priority_levels, "normalize": args.normalize,
-                                    "minibatch_size": args.minibatch_size, "env_steps": int(model.num_timesteps)})
+                                    "minibatch_size": args.minibatch_size, "demos": None if args.demos is None else str(args.demos),
+                                    "demo_coef": args.demo_coef if args.demos is not None else None, "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
     return out

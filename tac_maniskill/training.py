@@ -44,14 +44,16 @@ DEFAULT_KEYPOINTS = "descriptor"
 
 
 def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | None = None, priority_levels: int | None = None,
-                 normalize: bool = False, init: bool = False, minibatch_size: int | None = None) -> str:
+                 normalize: bool = False, init: bool = False, minibatch_size: int | None = None, demos: bool = False) -> str:
     """The name a run is filed and reported under: the method, with ``-<provider>`` appended
     when a keypoint method uses another provider than the default (e.g.
     ``tac_keypoints_axes-ground_truth``), ``-L<n>`` when a TAC method composes another number
     of priority levels than the task's default (:data:`PRIORITY_LEVELS`), ``-mb<n>`` when PPO
     took minibatches of n samples instead of the paper's split (``train_ppo --minibatch-size``), ``-norm`` when
-    PPO normalised observations and rewards (``train_ppo --normalize``) and ``-init`` when PPO
-    started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone)."""
+    PPO normalised observations and rewards (``train_ppo --normalize``), ``-init`` when PPO
+    started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone) and
+    ``-demos`` when each PPO update was followed by behaviour cloning on demonstrations
+    (``train_ppo --demos``, :mod:`tac_maniskill.demo_ppo`)."""
     check_method(method)
     label = method
     if method in KEYPOINT_METHODS and keypoints != DEFAULT_KEYPOINTS:
@@ -64,6 +66,8 @@ def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | 
         label += "-norm"
     if init:
         label += "-init"
+    if demos:
+        label += "-demos"
     return label
 
 
@@ -74,6 +78,7 @@ class MethodLabel(NamedTuple):
     normalize: bool
     init: bool
     minibatch_size: int | None = None  #: None: the paper's split (PPOSettings.n_minibatches)
+    demos: bool = False
 
 
 def parse_method_label(label: str) -> MethodLabel:
@@ -81,7 +86,7 @@ def parse_method_label(label: str) -> MethodLabel:
     method, *parts = label.split("-")
     check_method(method)
     flags = {}
-    for flag in ("init", "norm"):  # the reverse of the order method_label appends them in
+    for flag in ("demos", "init", "norm"):  # the reverse of the order method_label appends them in
         flags[flag] = bool(parts) and parts[-1] == flag
         if flags[flag]:
             parts.pop()
@@ -97,7 +102,7 @@ def parse_method_label(label: str) -> MethodLabel:
     if keypoints and method not in KEYPOINT_METHODS:
         raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
     return MethodLabel(method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels,
-                       flags["norm"], flags["init"], minibatch)
+                       flags["norm"], flags["init"], minibatch, flags["demos"])
 
 
 @dataclass(frozen=True)

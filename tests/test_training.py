@@ -198,26 +198,30 @@ def test_method_labels_file_ground_truth_runs_apart():
     assert method_label("tac_keypoints_axes") == "tac_keypoints_axes"
     assert method_label("tac_keypoints_axes", "ground_truth") == "tac_keypoints_axes-ground_truth"
     assert method_label("tac_manual", "ground_truth") == "tac_manual" == method_label("tac_manual", "descriptor")
-    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False, False, None)
-    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False, False, None)
-    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False, False, None)
+    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False, False, None, False)
+    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False, False, None, False)
+    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False, False, None, False)
     label = method_label("tac_keypoints_axes", "ground_truth:top_center_2", "TAC-BlockTumble-v1", 1)
     assert label == "tac_keypoints_axes-ground_truth:top_center_2-L1"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False, False, None)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False, False, None, False)
     label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True)
     assert label == "tac_keypoints_axes-ground_truth-L1-norm"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, None)
-    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True, False, None)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, None, False)
+    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True, False, None, False)
     assert method_label("tac_manual", env_id="TAC-BlockTumble-v1", priority_levels=2) == "tac_manual"  # the block's default
     label = method_label("tac_keypoints_axes", "ground_truth:handle_top", init=True)
     assert label == "tac_keypoints_axes-ground_truth:handle_top-init"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:handle_top", None, False, True, None)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:handle_top", None, False, True, None, False)
     assert parse_method_label("tac_manual-init").init and not parse_method_label("tac_manual-init").normalize
     assert parse_method_label("tac_manual").minibatch_size is None  # the paper's split
     label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True, minibatch_size=60)
     assert label == "tac_keypoints_axes-ground_truth-L1-mb60-norm"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, 60)
-    assert parse_method_label("ee_space-mb120-init") == ("ee_space", "ground_truth", None, False, True, 120)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, 60, False)
+    assert parse_method_label("ee_space-mb120-init") == ("ee_space", "ground_truth", None, False, True, 120, False)
+    label = method_label("tac_keypoints_axes", init=True, demos=True)
+    assert label == "tac_keypoints_axes-init-demos"
+    assert parse_method_label(label) == ("tac_keypoints_axes", "descriptor", None, False, True, None, True)
+    assert not parse_method_label("tac_keypoints_axes-init").demos
     with pytest.raises(ValueError, match="unknown method 'sac'"):
         parse_method_label("sac")
     with pytest.raises(ValueError, match="only"):
