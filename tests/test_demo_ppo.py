@@ -111,7 +111,7 @@ def test_zero_weight_is_plain_ppo():
         with_demos.attach_demonstrations(obs, act, coef=1.0, decay=0.0)
 
 
-def test_train_ppo_files_demo_runs_apart_and_checks_them(tmp_path):
+def test_train_ppo_files_demo_runs_apart_checks_and_resumes_them(tmp_path, monkeypatch):
     from tac_maniskill.training import make_policy_env
 
     env = make_policy_env("TAC-ButtonPress-v1", "tac_manual", split="train")
@@ -133,6 +133,18 @@ def test_train_ppo_files_demo_runs_apart_and_checks_them(tmp_path):
     assert out.parent.name == "tac_manual-demos"
     final = json.loads((out / "final.json").read_text())
     assert final["demos"] == str(path) and final["demo_coef"] == 0.5 and final["env_steps"] == 240
+    # continued to a larger budget with --resume: the checkpoint is reloaded as PPOWithDemos
+    state = json.loads((out / "state.json").read_text())
+    (out / "state.json").write_text(json.dumps({**state, "finished": False}))
+    attached, attach = [], PPOWithDemos.attach_demonstrations
+
+    def spy(self, *a, **kw):
+        attached.append(self.num_timesteps)
+        return attach(self, *a, **kw)
+
+    monkeypatch.setattr(PPOWithDemos, "attach_demonstrations", spy)
+    train_ppo.main(train_ppo.Args(**{**base, "total_steps": 360}, demos=path, demo_coef=0.5, resume=True))
+    assert attached == [240] and json.loads((out / "final.json").read_text())["env_steps"] == 360
     wrong = tmp_path / "wrong.demos.npz"
     np.savez(wrong, obs=obs[:, :-1], actions=actions)
     with pytest.raises(ValueError, match="observations of shape"):
