@@ -2,7 +2,8 @@
 
 A policy cloned from the scripted plan (``baselines/pretrain_bc.py``) and fine-tuned by plain
 PPO drifts: on the block, one of five clone-initialised runs fell from 1.0 to 0.0 greedy
-held-out success within 40k steps. DAPG (Rajeswaran et al., RSS 2018) keeps the demonstrations
+held-out success by 50k steps; with the demonstrations kept all five stayed at 0.933 or above
+(README, "Keeping the demonstrations"). DAPG (Rajeswaran et al., RSS 2018) keeps the demonstrations
 in the objective with a weight that decays over the updates. Here each PPO update on a rollout
 is followed by one epoch of maximum likelihood on the demonstrations' actions, its loss scaled
 by ``coef * decay ** k`` at the k-th update (k counted from the run's env steps, so a resumed
