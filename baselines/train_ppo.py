@@ -181,8 +181,9 @@ def _validate(args: Args) -> int:
             raise FileNotFoundError(f"--demos {args.demos}: no such file (a .demos.npz from baselines/pretrain_bc.py)")
         if args.normalize:
             raise ValueError("--demos with --normalize: the demonstrations' observations are raw; use one or the other")
-        if args.demo_coef < 0 or not 0 < args.demo_decay <= 1:
-            raise ValueError(f"demo_coef={args.demo_coef} must be >= 0 and demo_decay={args.demo_decay} in (0, 1]")
+        from tac_maniskill.demo_ppo import check_demo_schedule
+
+        check_demo_schedule(args.demo_coef, args.demo_decay)
     if args.init_from is not None and args.normalize:
         raise ValueError("--init-from with --normalize: the initial policy has no observation statistics; use one or the other")
     return total
@@ -380,7 +381,8 @@ def _train(args: Args) -> Path:
     write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
                                     "priority_levels": args.priority_levels, "normalize": args.normalize,
                                     "minibatch_size": args.minibatch_size, "demos": None if args.demos is None else str(args.demos),
-                                    "demo_coef": args.demo_coef if args.demos is not None else None, "env_steps": int(model.num_timesteps)})
+                                    "demo_coef": args.demo_coef if args.demos is not None else None,
+                                    "demo_decay": args.demo_decay if args.demos is not None else None, "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
     return out

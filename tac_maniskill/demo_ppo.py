@@ -50,13 +50,20 @@ def load_demonstrations(path: Path, observation_space: gym.Space, action_space: 
         if actions.shape[1:] != nvec.shape or (actions < 0).any() or (actions >= nvec).any():
             raise ValueError(f"demonstrations {path}: actions of shape {actions.shape[1:]} in [{actions.min()}, {actions.max()}] "
                              f"do not fit this run's action space {action_space}")
-    elif isinstance(action_space, gym.spaces.Discrete):
+    elif isinstance(action_space, gym.spaces.Discrete):  # a 1-level TAC policy
+        if actions.shape[1:] not in ((), (1,)) or (actions < 0).any() or (actions >= action_space.n).any():
+            raise ValueError(f"demonstrations {path}: actions of shape {actions.shape[1:]} in [{actions.min()}, {actions.max()}] "
+                             f"do not fit this run's action space {action_space}")
         actions = actions.reshape(-1)
-        if (actions < 0).any() or (actions >= action_space.n).any():
-            raise ValueError(f"demonstrations {path}: actions outside this run's {action_space}")
     else:
         raise ValueError(f"demonstrations {path}: only discrete (TAC) action spaces are supported, this run's is {action_space}")
     return obs, actions
+
+
+def check_demo_schedule(coef: float, decay: float) -> None:
+    """ValueError unless ``coef >= 0`` and ``0 < decay <= 1``."""
+    if coef < 0 or not 0 < decay <= 1:
+        raise ValueError(f"demo_coef={coef} must be >= 0 and demo_decay={decay} in (0, 1]")
 
 
 def demo_weight(coef: float, decay: float, update: int) -> float:
@@ -74,8 +81,9 @@ class PPOWithDemos(PPO):
 
     def attach_demonstrations(self, obs: np.ndarray, actions: np.ndarray, coef: float, decay: float = 1.0,
                               batch_size: int = 256) -> None:
-        if coef < 0 or not 0 < decay <= 1 or batch_size < 1:
-            raise ValueError(f"coef={coef} must be >= 0, decay={decay} in (0, 1], batch_size={batch_size} >= 1")
+        check_demo_schedule(coef, decay)
+        if batch_size < 1:
+            raise ValueError(f"batch_size={batch_size} must be >= 1")
         self._demo_obs = torch.as_tensor(obs, device=self.device)
         self._demo_actions = torch.as_tensor(actions, device=self.device)
         self.demo_coef, self.demo_decay, self.demo_batch_size = coef, decay, batch_size

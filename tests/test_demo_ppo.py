@@ -65,6 +65,10 @@ def test_load_demonstrations_checks_the_spaces(tmp_path):
         load_demonstrations(path, gym.spaces.Box(-1, 1, (5,)), RewardIgnoresDemoEnv.action_space)
     with pytest.raises(ValueError, match="do not fit this run's action space"):
         load_demonstrations(path, space, gym.spaces.MultiDiscrete([2, 4]))  # action 2 is out of range
+    with pytest.raises(ValueError, match=r"actions of shape \(2,\)"):
+        load_demonstrations(path, space, gym.spaces.Discrete(3))  # two levels are not one
+    np.savez(tmp_path / "one_level.npz", obs=obs, actions=act[:, :1])
+    assert load_demonstrations(tmp_path / "one_level.npz", space, gym.spaces.Discrete(3))[1].shape == (10,)
     with pytest.raises(ValueError, match="only discrete"):
         load_demonstrations(path, space, gym.spaces.Box(-1, 1, (2,)))
     with pytest.raises(FileNotFoundError, match="no such file"):
@@ -132,7 +136,7 @@ def test_train_ppo_files_demo_runs_apart_checks_and_resumes_them(tmp_path, monke
     out = train_ppo.main(train_ppo.Args(**base, demos=path, demo_coef=0.5))
     assert out.parent.name == "tac_manual-demos"
     final = json.loads((out / "final.json").read_text())
-    assert final["demos"] == str(path) and final["demo_coef"] == 0.5 and final["env_steps"] == 240
+    assert final["demos"] == str(path) and final["demo_coef"] == 0.5 and final["demo_decay"] == 1.0 and final["env_steps"] == 240
     # continued to a larger budget with --resume: the checkpoint is reloaded as PPOWithDemos
     state = json.loads((out / "state.json").read_text())
     (out / "state.json").write_text(json.dumps({**state, "finished": False}))
