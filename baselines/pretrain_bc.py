@@ -52,6 +52,10 @@ class Args:
     env_id: str = "TAC-DoorOpen-v1"
     single_keypoint: bool = False
     """the script's single-keypoint plan (door: handle_top only, ``ground_truth:handle_top``)"""
+    two_level_plan: bool = False
+    """door: the plan whose every step fits two priority levels (``scripted_tac.TwoLevelDoorScript``);
+    the default door plan needs four and is sent in round-robin chunks, which a memoryless
+    policy cannot always tell apart (a greedy clone can repeat one chunk forever)"""
     episodes: int = 40
     """scripted episodes, one per train variation 0..episodes-1 (only successful ones are kept)"""
     priority_levels: Optional[int] = None
@@ -94,6 +98,10 @@ def _check(args: Args) -> None:
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
 
+def _script_args(args: Args) -> ScriptArgs:
+    return ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint, two_level_plan=args.two_level_plan)
+
+
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     """``G_t = r_t + gamma G_{t+1}`` over one episode (the value head's regression target)."""
     out = np.zeros(len(rewards), dtype=np.float64)
@@ -110,7 +118,7 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, variations, desc:
     choice, or ``actor``'s: DAgger); ``{"obs", "actions", "returns", "episode"}`` of the kept
     episodes (successful ones unless ``keep_failures``), numbered from ``first_episode``, and
     per-episode ``records``."""
-    script_cls, _ = script_for(ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint))
+    script_cls, _ = script_for(_script_args(args))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
     obs, actions, returns, episode, records = [], [], [], [], []
@@ -155,7 +163,10 @@ def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: in
 
 
 def _demo_key(args: Args, keypoints: str, levels: int) -> str:
-    return json.dumps({"env_id": args.env_id, "keypoints": keypoints, "levels": levels, "episodes": args.episodes, "seed": args.seed})
+    key = {"env_id": args.env_id, "keypoints": keypoints, "levels": levels, "episodes": args.episodes, "seed": args.seed}
+    if args.two_level_plan:  # only when set, so caches written before the option stay valid
+        key["plan"] = "two_level"
+    return json.dumps(key)
 
 
 def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
@@ -222,7 +233,7 @@ def main(args: Args) -> dict:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    _, keypoints = script_for(ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint))
+    _, keypoints = script_for(_script_args(args))
     levels = args.priority_levels or PRIORITY_LEVELS[args.env_id]
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)

@@ -92,6 +92,9 @@ class Args:
     single_keypoint: bool = False
     """door only: the plan with the single keypoint handle_top (the controller set of the
     single-keypoint policy that learned keypoints are evaluated with)"""
+    two_level_plan: bool = False
+    """door only: the plan whose every step fits two priority levels (no round-robin chunks;
+    :class:`TwoLevelDoorScript`), the one a memoryless policy can be cloned from"""
 
 
 class _View:
@@ -244,6 +247,34 @@ class DoorScript(Script):
         }[self.phase]
 
 
+class TwoLevelDoorScript(DoorScript):
+    """The door plan with at most two controllers a step, so no phase is sent in round-robin
+    chunks: a memoryless policy cloned from it (``pretrain_bc --two-level-plan``) sees in the
+    state which chunk comes next. Orienting turns the EE first (the two rotations) and lines up
+    (the two forces) once the rotation error is under :attr:`ROT_DONE`; reaching, pulling and
+    re-grasping keep only the pointing rotation ``rot(z_ee->-y_obj)`` (the EE is already
+    oriented; the pd_ee_delta_pose target holds the rest of its orientation)."""
+
+    levels = 2
+    ROT_DONE = 0.1  # rad, the orient -> reach threshold of DoorScript.transition
+
+    def controllers(self, v):
+        g, turn, (point, fingers) = self.GRASP, self.TURN, self.ROT
+        if self.phase in ("orient", "realign"):
+            if self._rot_error(v) >= self.ROT_DONE:
+                return (point, fingers)
+            return (f"force(z_obj)@kp{g}", f"force(y_obj)@kp{g}")
+        latched = v.scalar("door_angle") < self.LATCH
+        return {
+            "reach": (f"pos(err)@kp{g}", point),
+            "turn": (turn,),
+            "close": ("gripper(close)", turn if latched else point),
+            "pull": ("force(-x_obj)", turn),
+            "pull_free": ("force(-x_obj)", point),
+            "reopen": ("gripper(open)", point),
+        }[self.phase]
+
+
 class SingleKeypointDoorScript(DoorScript):
     """The door plan with one keypoint (``handle_top``, kp0 of its provider): the turn circles
     the handle frame's origin (``curl(-x_obj)``, the spindle) instead of ``handle_root``."""
@@ -256,6 +287,7 @@ CONTROLLER_SETS = ("keypoints+axes", "manual")
 SCRIPTS = {"button_press": ButtonScript, "block_tumble": BlockScript, "door_open": DoorScript}
 MANUAL_SCRIPTS = {"block_tumble": ManualBlockScript}  # tasks whose plan needs other names in the manual set
 SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_top")}
+TWO_LEVEL_SCRIPTS = {"door_open": TwoLevelDoorScript}  # tasks whose own plan needs more than two levels
 
 
 def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
@@ -276,6 +308,14 @@ def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
 def script_for(args: Args) -> tuple[type, str]:
     """The script class for ``args`` and the keypoint provider it plans with."""
     task = TASK_OF_ENV[args.env_id]
+    if args.two_level_plan:
+        if task not in TWO_LEVEL_SCRIPTS:
+            raise ValueError(f"--two-level-plan: allowed only for {[e for e, t in TASK_OF_ENV.items() if t in TWO_LEVEL_SCRIPTS]} "
+                             f"(the other plans fit two levels already), not {args.env_id}")
+        if args.single_keypoint or args.controller_set != "keypoints+axes":
+            raise ValueError("--two-level-plan: the 4-keypoint plan over the keypoints+axes set only "
+                             f"(got --single-keypoint {args.single_keypoint}, --controller-set {args.controller_set!r})")
+        return TWO_LEVEL_SCRIPTS[task], "ground_truth"
     if args.single_keypoint:
         if task not in SINGLE_KEYPOINT:
             raise ValueError(f"--single-keypoint: allowed only for {[e for e, t in TASK_OF_ENV.items() if t in SINGLE_KEYPOINT]}, not {args.env_id}")

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "baselines"))
-from scripted_tac import Args, chunk_plan, main  # noqa: E402
+from scripted_tac import Args, TwoLevelDoorScript, chunk_plan, main  # noqa: E402
 
 CASES = {
     "TAC-ButtonPress-v1": [0, 1],
@@ -85,6 +85,31 @@ def test_single_keypoint_door_plan_opens_config_b(tmp_path):
     assert result["success_rate"] == 1.0, result["results"]
     with pytest.raises(ValueError, match="--single-keypoint"):
         main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", single_keypoint=True))
+
+
+def test_two_level_door_plan_never_needs_round_robin(tmp_path, monkeypatch):
+    """The plan behaviour clones of the door copy (``--two-level-plan``): no step asks for more
+    than two controllers, so the wrapper never cuts a plan into chunks a memoryless policy would
+    have to tell apart. Variation 0 loses its grip and re-takes the lever: every phase runs."""
+    lengths, phases = [], set()
+    act = TwoLevelDoorScript.act
+
+    def spy(self, view):
+        names = act(self, view)
+        lengths.append(len(names))
+        phases.add(self.phase)
+        return names
+
+    monkeypatch.setattr(TwoLevelDoorScript, "act", spy)
+    result = main(Args(env_id="TAC-DoorOpen-v1", split="test", out=tmp_path / "r.json", variations=[0], two_level_plan=True))
+    assert result["priority_levels"] == 2
+    assert result["success_rate"] == 1.0, result["results"]
+    assert max(lengths) == 2
+    assert {"orient", "reach", "turn", "close", "pull", "pull_free", "reopen", "realign"} <= phases, phases
+    with pytest.raises(ValueError, match="--two-level-plan: allowed only for"):
+        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", two_level_plan=True))
+    with pytest.raises(ValueError, match="--two-level-plan: the 4-keypoint plan"):
+        main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "b.json", two_level_plan=True, single_keypoint=True))
 
 
 def test_bad_max_levels(tmp_path):
