@@ -37,6 +37,7 @@ from tac_maniskill.training import (
     check_env_id,
     check_keypoints,
     check_method,
+    check_tag,
     env_factory,
     evaluate_policy,
     method_label,
@@ -81,7 +82,7 @@ class Args:
     """TAC methods: controllers composed per step; default the task's (training.PRIORITY_LEVELS)"""
     ent_coef: Optional[float] = None
     """entropy bonus; default the paper's (Table III: 0.01). Not part of the run's label (nor are
-    --learning-rate and --rollout-envs): give runs that change them their own --run-dir"""
+    --learning-rate and --rollout-envs): give runs that change them a --tag or their own --run-dir"""
     learning_rate: Optional[float] = None
     """Adam step size; default the paper's (Table III: 2.5e-4)"""
     rollout_envs: int = 0
@@ -127,11 +128,16 @@ class Args:
     """weight of the demonstrations' negative log-likelihood (with --demos)"""
     demo_decay: float = 1.0
     """per-update factor on --demo-coef, in (0, 1] (1: a constant weight)"""
+    tag: Optional[str] = None
+    """a name for what the label leaves out (e.g. ``two_level``: the clone of --init-from was
+    made from the two-level door plan); the run is filed as ``<label>+<tag>`` and reported as its
+    own row. Letters, digits, underscores"""
 
 
 def run_path(args: Args) -> Path:
     label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize,
-                         init=args.init_from is not None, minibatch_size=args.minibatch_size, demos=args.demos is not None)
+                         init=args.init_from is not None, minibatch_size=args.minibatch_size, demos=args.demos is not None,
+                         tag=args.tag)
     return args.run_dir / args.env_id / label / f"seed{args.seed}"
 
 
@@ -148,6 +154,8 @@ def _validate(args: Args) -> int:
     if total <= 0:
         raise ValueError(f"total_steps={total} must be positive")
     check_keypoints(args.keypoints)
+    if args.tag is not None:
+        check_tag(args.tag)
     if args.priority_levels is not None and args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
@@ -382,7 +390,8 @@ def _train(args: Args) -> Path:
                                     "priority_levels": args.priority_levels, "normalize": args.normalize,
                                     "minibatch_size": args.minibatch_size, "demos": None if args.demos is None else str(args.demos),
                                     "demo_coef": args.demo_coef if args.demos is not None else None,
-                                    "demo_decay": args.demo_decay if args.demos is not None else None, "env_steps": int(model.num_timesteps)})
+                                    "demo_decay": args.demo_decay if args.demos is not None else None, "tag": args.tag,
+                                    "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
     return out

@@ -15,6 +15,8 @@ Episodes last ``EPISODE_POLICY_STEPS`` policy steps (the paper: 120, door 240); 
 
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
@@ -44,7 +46,8 @@ DEFAULT_KEYPOINTS = "descriptor"
 
 
 def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | None = None, priority_levels: int | None = None,
-                 normalize: bool = False, init: bool = False, minibatch_size: int | None = None, demos: bool = False) -> str:
+                 normalize: bool = False, init: bool = False, minibatch_size: int | None = None, demos: bool = False,
+                 tag: str | None = None) -> str:
     """The name a run is filed and reported under: the method, with ``-<provider>`` appended
     when a keypoint method uses another provider than the default (e.g.
     ``tac_keypoints_axes-ground_truth``), ``-L<n>`` when a TAC method composes another number
@@ -53,7 +56,8 @@ def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | 
     PPO normalised observations and rewards (``train_ppo --normalize``), ``-init`` when PPO
     started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone) and
     ``-demos`` when each PPO update was followed by behaviour cloning on demonstrations
-    (``train_ppo --demos``, :mod:`tac_maniskill.demo_ppo`)."""
+    (``train_ppo --demos``, :mod:`tac_maniskill.demo_ppo`); ``+<tag>`` last, a free name for what
+    the rest leaves out (``train_ppo --tag``: e.g. the plan a clone was made from)."""
     check_method(method)
     label = method
     if method in KEYPOINT_METHODS and keypoints != DEFAULT_KEYPOINTS:
@@ -68,7 +72,16 @@ def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | 
         label += "-init"
     if demos:
         label += "-demos"
+    if tag is not None:
+        label += f"+{check_tag(tag)}"
     return label
+
+
+def check_tag(tag: str) -> str:
+    """A run tag (``train_ppo --tag``): letters, digits and underscores, at most 40."""
+    if not re.fullmatch(r"[A-Za-z0-9_]{1,40}", tag):
+        raise ValueError(f"--tag {tag!r}: allowed 1-40 letters, digits or underscores (it names the run's folder)")
+    return tag
 
 
 class MethodLabel(NamedTuple):
@@ -79,10 +92,14 @@ class MethodLabel(NamedTuple):
     init: bool
     minibatch_size: int | None = None  #: None: the paper's split (PPOSettings.n_minibatches)
     demos: bool = False
+    tag: str | None = None  #: train_ppo --tag
 
 
 def parse_method_label(label: str) -> MethodLabel:
     """Inverse of :func:`method_label`; ValueError for an unknown label."""
+    label, plus, tag = label.partition("+")
+    if plus:
+        check_tag(tag)
     method, *parts = label.split("-")
     check_method(method)
     flags = {}
@@ -102,7 +119,7 @@ def parse_method_label(label: str) -> MethodLabel:
     if keypoints and method not in KEYPOINT_METHODS:
         raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
     return MethodLabel(method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels,
-                       flags["norm"], flags["init"], minibatch, flags["demos"])
+                       flags["norm"], flags["init"], minibatch, flags["demos"], tag if plus else None)
 
 
 @dataclass(frozen=True)

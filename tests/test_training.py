@@ -48,6 +48,9 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, learning_rate=0.0))
     with pytest.raises(ValueError, match="ent_coef=-0.1"):
         train_ppo.main(small_args(tmp_path, ent_coef=-0.1))
+    with pytest.raises(ValueError, match="--tag 'a/b': allowed 1-40 letters"):
+        train_ppo.main(small_args(tmp_path, tag="a/b"))
+    assert not any(tmp_path.rglob("state.json"))  # nothing written for a bad tag
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="needs a CUDA GPU"):
             train_ppo.main(small_args(tmp_path, sim_backend="physx_cuda"))
@@ -198,33 +201,43 @@ def test_method_labels_file_ground_truth_runs_apart():
     assert method_label("tac_keypoints_axes") == "tac_keypoints_axes"
     assert method_label("tac_keypoints_axes", "ground_truth") == "tac_keypoints_axes-ground_truth"
     assert method_label("tac_manual", "ground_truth") == "tac_manual" == method_label("tac_manual", "descriptor")
-    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False, False, None, False)
-    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False, False, None, False)
-    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False, False, None, False)
+    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False, False, None, False, None)
+    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False, False, None, False, None)
+    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False, False, None, False, None)
     label = method_label("tac_keypoints_axes", "ground_truth:top_center_2", "TAC-BlockTumble-v1", 1)
     assert label == "tac_keypoints_axes-ground_truth:top_center_2-L1"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False, False, None, False)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False, False, None, False, None)
     label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True)
     assert label == "tac_keypoints_axes-ground_truth-L1-norm"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, None, False)
-    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True, False, None, False)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, None, False, None)
+    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True, False, None, False, None)
     assert method_label("tac_manual", env_id="TAC-BlockTumble-v1", priority_levels=2) == "tac_manual"  # the block's default
     label = method_label("tac_keypoints_axes", "ground_truth:handle_top", init=True)
     assert label == "tac_keypoints_axes-ground_truth:handle_top-init"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:handle_top", None, False, True, None, False)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:handle_top", None, False, True, None, False, None)
     assert parse_method_label("tac_manual-init").init and not parse_method_label("tac_manual-init").normalize
     assert parse_method_label("tac_manual").minibatch_size is None  # the paper's split
     label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True, minibatch_size=60)
     assert label == "tac_keypoints_axes-ground_truth-L1-mb60-norm"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, 60, False)
-    assert parse_method_label("ee_space-mb120-init") == ("ee_space", "ground_truth", None, False, True, 120, False)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, 60, False, None)
+    assert parse_method_label("ee_space-mb120-init") == ("ee_space", "ground_truth", None, False, True, 120, False, None)
     label = method_label("tac_keypoints_axes", init=True, demos=True)
     assert label == "tac_keypoints_axes-init-demos"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "descriptor", None, False, True, None, True)
+    assert parse_method_label(label) == ("tac_keypoints_axes", "descriptor", None, False, True, None, True, None)
     assert not parse_method_label("tac_keypoints_axes-init").demos
+    label = method_label("tac_keypoints_axes", init=True, demos=True, tag="two_level")
+    assert label == "tac_keypoints_axes-init-demos+two_level"
+    assert parse_method_label(label) == ("tac_keypoints_axes", "descriptor", None, False, True, None, True, "two_level")
+    assert parse_method_label("ee_space+lr5e5").tag == "lr5e5" and parse_method_label("ee_space").tag is None
+    for bad in ("", "two-level", "a b", "x" * 41):
+        with pytest.raises(ValueError, match="--tag"):
+            method_label("tac_manual", tag=bad)
+    with pytest.raises(ValueError, match="--tag 'two-level'"):
+        parse_method_label("tac_manual+two-level")
     with pytest.raises(ValueError, match="unknown method 'sac'"):
         parse_method_label("sac")
     with pytest.raises(ValueError, match="only"):
         parse_method_label("ee_space-descriptor")
     assert train_ppo.run_path(train_ppo.Args(method="tac_keypoints", keypoints="ground_truth")).parts[-2] == "tac_keypoints-ground_truth"
     assert train_ppo.run_path(train_ppo.Args(method="tac_manual", init_from=Path("bc.zip"))).parts[-2] == "tac_manual-init"
+    assert train_ppo.run_path(train_ppo.Args(method="tac_manual", tag="lr5e5")).parts[-2] == "tac_manual+lr5e5"
