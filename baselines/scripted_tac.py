@@ -35,6 +35,10 @@ Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
   (``force(-x_obj)`` with the curl still holding the lever down). Once the door is off the
   latch, a lost grip is re-taken on the lever at rest (the latch no longer matters) and the pull
   continues (``force(-x_obj)`` with the rotation controllers following the door).
+  ``--two-level-plan`` sends the same phases at most two controllers a step
+  (:class:`TwoLevelDoorScript`: orienting rotates first and lines up once the rotation is
+  done; reaching, pulling and re-grasping keep only the pointing rotation) instead of cutting
+  the four-controller steps into chunks sent round robin: what the door's behaviour clones copy.
 """
 
 from __future__ import annotations
