@@ -112,6 +112,7 @@ class _View:
         self.keypoints = env.targets.keypoints[0]
         self.axes = env.targets.axes[0, 3:]  # rows x_obj, y_obj, z_obj
         self.contact = float(env.unwrapped.ee_contact_force()[0].norm())  # N
+        self.gripper_speed = float(env.unwrapped.agent.robot.get_qvel()[0, -2:].sum().abs())  # m/s, how fast the finger gap changes
         self.info = info
 
     def rel(self, k: int) -> torch.Tensor:
@@ -257,10 +258,22 @@ class TwoLevelDoorScript(DoorScript):
     state which chunk comes next. Orienting turns the EE first (the two rotations) and lines up
     (the two forces) once the rotation error is under :attr:`ROT_DONE`; reaching, pulling and
     re-grasping keep only the pointing rotation ``rot(z_ee->-y_obj)`` (the EE is already
-    oriented; the pd_ee_delta_pose target holds the rest of its orientation)."""
+    oriented; the pd_ee_delta_pose target holds the rest of its orientation). Off the latch,
+    closing ends when the fingers stop rather than after a count of steps."""
 
     levels = 2
     ROT_DONE = 0.1  # rad, the orient -> reach threshold of DoorScript.transition
+    FINGERS_STILL = 0.05  # m/s: the fingers have closed on the lever
+
+    def transition(self, v):
+        # Off the latch, closing ends once the fingers stop (the policy sees their speed), not
+        # after a count of steps: the count's last step looks like the pull's first, and a
+        # greedy clone that keeps closing a closed gripper stands still for the rest of the episode.
+        if self.phase == "close" and v.scalar("door_angle") >= self.LATCH:
+            if self.in_phase >= 1 and v.gripper_speed < self.FINGERS_STILL:
+                self._goto("pull_free")
+            return
+        super().transition(v)
 
     def controllers(self, v):
         g, turn, (point, fingers) = self.GRASP, self.TURN, self.ROT
