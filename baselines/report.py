@@ -144,6 +144,8 @@ def summarise_clones(clone_dir: Path) -> dict:
             continue
         label = method_label(res["method"], env_id=res["env_id"], priority_levels=res.get("priority_levels"))
         key = f"{label}, {res.get('eval_keypoints', res['keypoints'])} keypoints"
+        if res.get("args", {}).get("two_level_plan"):
+            key += ", two-level plan"
         groups.setdefault(res["env_id"], {}).setdefault(key, []).append(res)
     out: dict = {}
     for env_id, kinds in groups.items():

@@ -147,9 +147,14 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     (clones / "l1.json").write_text(json.dumps({  # another number of priority levels than the task's: a row of its own
         "env_id": "TAC-BlockTumble-v1", "method": "tac_keypoints_axes", "seed": 0, "keypoints": "ground_truth", "priority_levels": 1,
         "eval_keypoints": "descriptor", "demos_kept": 30, "demo_steps": 900, "success_rate": 0.0}))
+    (clones / "door_2l.json").write_text(json.dumps({  # a clone of the two-level door plan: a row of its own
+        "env_id": "TAC-DoorOpen-v1", "method": "tac_keypoints_axes", "seed": 0, "keypoints": "ground_truth", "args": {"two_level_plan": True},
+        "eval_keypoints": "descriptor", "demos_kept": 40, "demo_steps": 4000, "success_rate": 1.0}))
     report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results", sampled_dir=tmp_path / "sampled", clone_dir=clones))
     block_clones = json.loads((tmp_path / "results" / "clones.json").read_text())["TAC-BlockTumble-v1"]
     assert block_clones["tac_keypoints_axes-L1, descriptor keypoints"]["seeds"] == 1
+    door_clones = json.loads((tmp_path / "results" / "clones.json").read_text())["TAC-DoorOpen-v1"]
+    assert list(door_clones) == ["tac_keypoints_axes, descriptor keypoints, two-level plan"]
     c = block_clones["tac_keypoints_axes, descriptor keypoints"]
     assert (c["mean"], c["std"], c["seeds"], c["sampled"]["mean"], c["demos_kept"]) == (0.8, 0.2, 2, 0.9, [40, 39])
     assert "| TAC-BlockTumble-v1 | tac_keypoints_axes, descriptor keypoints | 0.800 (0.200) | 2 | 0.900 (0.100) | 40, 39 |" in (
