@@ -33,6 +33,11 @@ def test_bad_arguments(tmp_path):
         pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", single_keypoint=True, out=tmp_path / "p.zip"))
     with pytest.raises(ValueError, match="--eval-keypoints='learned'"):
         pretrain_bc.main(pretrain_bc.Args(eval_keypoints="learned", out=tmp_path / "p.zip"))
+    with pytest.raises(ValueError, match="--two-level-plan: allowed only for"):
+        pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", two_level_plan=True, out=tmp_path / "p.zip"))
+    # demonstrations of the two plans are cached apart
+    plain, two = pretrain_bc.Args(out=tmp_path / "p.zip"), pretrain_bc.Args(two_level_plan=True, out=tmp_path / "p.zip")
+    assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(two, "ground_truth", 2)
 
 
 def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
