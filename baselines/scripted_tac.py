@@ -210,6 +210,7 @@ class DoorScript(Script):
     TURN = "curl(-x_obj)@kp0"  # about the spindle through handle_root
     TURNED = 1.3  # rad, past the latch's 1.22
     LATCH = 0.02  # rad, door angle below which the latch can catch
+    ROT_DONE = 0.1  # rad, rotation error (pointing + fingers) under which orienting is done
 
     def _rot_error(self, v: _View) -> float:
         pointing = torch.arccos((-v.R[:, 2] @ v.axes[1]).clamp(-1, 1))
@@ -222,7 +223,7 @@ class DoorScript(Script):
         handle = v.scalar("handle_angle")
         lined_up = abs(r[1]) < 0.01 and abs(r[2]) < 0.005
         p = self.phase
-        if p == "orient" and self._rot_error(v) < 0.1 and lined_up:
+        if p == "orient" and self._rot_error(v) < self.ROT_DONE and lined_up:
             self._goto("reach")
         elif p == "reach" and (r.norm() < 0.006 or (r.norm() < 0.015 and self.in_phase >= 8)):  # there, or as close as the lever lets it
             self._goto("turn" if latched else "close")
@@ -262,7 +263,6 @@ class TwoLevelDoorScript(DoorScript):
     closing ends when the fingers stop rather than after a count of steps."""
 
     levels = 2
-    ROT_DONE = 0.1  # rad, the orient -> reach threshold of DoorScript.transition
     FINGERS_STILL = 0.05  # m/s: the fingers have closed on the lever
 
     def transition(self, v):

@@ -37,7 +37,6 @@ from tac_maniskill.training import (
     check_env_id,
     check_keypoints,
     check_method,
-    check_tag,
     env_factory,
     evaluate_policy,
     method_label,
@@ -154,8 +153,6 @@ def _validate(args: Args) -> int:
     if total <= 0:
         raise ValueError(f"total_steps={total} must be positive")
     check_keypoints(args.keypoints)
-    if args.tag is not None:
-        check_tag(args.tag)
     if args.priority_levels is not None and args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:

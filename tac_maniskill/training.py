@@ -16,7 +16,6 @@ Episodes last ``EPISODE_POLICY_STEPS`` policy steps (the paper: 120, door 240); 
 from __future__ import annotations
 
 import re
-
 from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
