@@ -18,6 +18,7 @@ policy's default observation.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar
 
 import numpy as np
@@ -35,6 +36,8 @@ from tac_maniskill import assets
 from tac_maniskill.assets.shapes import ObjectGeometry
 from tac_maniskill.assets.variations import SPLITS, load_variations
 
+#: The module gymnasium imports for an id ``"tac_maniskill:<id>"`` (``gym.make`` then finds the task).
+ID_PREFIX = "tac_maniskill:"
 #: EE links whose contact forces make up the "EE contact force" (the TCP has no collision shape).
 EE_CONTACT_LINKS = ("panda_leftfinger", "panda_rightfinger", "panda_hand")
 ROBOT_BASE_POSE = sapien.Pose(p=[-0.615, 0.0, 0.0])
@@ -87,6 +90,22 @@ class TACBaseEnv(BaseEnv):
         self._prev_measures: dict[str, torch.Tensor] | None = None
         self._last_measures: dict[str, torch.Tensor] | None = None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
+
+    # ------------------------------------------------------------------ gymnasium spec
+    # ``gym.make`` gives the env a spec whose id is the registered one, without the module part
+    # even when made as "tac_maniskill:<id>". Tools that re-make an env from a recorded spec in
+    # another process (ManiSkill's RecordEpisode stores ``spec.id``; its replay_trajectory calls
+    # gym.make on it) would then find no such id, as nothing has imported this package there. The
+    # spec this env keeps carries the prefix, so that id makes the env in a fresh process.
+    @property
+    def spec(self):
+        return self.__dict__.get("_tac_spec")
+
+    @spec.setter
+    def spec(self, spec) -> None:
+        if spec is not None and isinstance(spec.id, str) and not spec.id.startswith(ID_PREFIX):
+            spec = dataclasses.replace(spec, id=ID_PREFIX + spec.id)
+        self.__dict__["_tac_spec"] = spec
 
     # ------------------------------------------------------------------ cameras
     @property
