@@ -108,3 +108,29 @@ def test_recorded_episode_replays_with_maniskills_cli_in_a_fresh_process(tmp_pat
         assert replayed.keys() == original.keys()
         for key in original:
             np.testing.assert_array_equal(replayed[key], original[key], err_msg=f"{obs_mode}: env state {key}")
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_control_mode_none_is_the_task_default(env_id):
+    from tac_maniskill.wrapper import TACWrapper
+
+    env = gym.make(env_id, control_mode=None, split="test", variation=0)
+    assert env.unwrapped.control_mode == "pd_ee_delta_pose"
+    assert env.action_space.shape == (7,)
+    wrapped = TACWrapper(env, controllers="manual", keypoints="ground_truth")  # refuses any other control mode
+    wrapped.reset(seed=0)
+    wrapped.step(wrapped.action_space.sample())
+    wrapped.close()
+
+
+def test_maniskill_demo_random_action_runs_the_default_control_mode():
+    cmd = [sys.executable, "-m", "mani_skill.examples.demo_random_action", "-e", "tac_maniskill:TAC-ButtonPress-v1", "-s", "0"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "Control mode pd_ee_delta_pose" in proc.stdout
+    assert "truncated tensor([True])" in proc.stdout or "terminated tensor([True])" in proc.stdout
+
+
+def test_door_handle_family_none_is_refused():
+    with pytest.raises(ValueError, match=r"handle_family=None .*'simple'.*'complex'.*'config_a'.*'config_b'"):
+        gym.make("TAC-DoorOpen-v1", handle_family=None)

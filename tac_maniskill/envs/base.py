@@ -41,6 +41,8 @@ ID_PREFIX = "tac_maniskill:"
 #: EE links whose contact forces make up the "EE contact force" (the TCP has no collision shape).
 EE_CONTACT_LINKS = ("panda_leftfinger", "panda_rightfinger", "panda_hand")
 ROBOT_BASE_POSE = sapien.Pose(p=[-0.615, 0.0, 0.0])
+#: The tasks' control mode when none is given (``control_mode`` absent or None).
+DEFAULT_CONTROL_MODE = "pd_ee_delta_pose"
 
 
 class TACBaseEnv(BaseEnv):
@@ -84,7 +86,8 @@ class TACBaseEnv(BaseEnv):
             variation = int(variation)
         self.fixed_variation = variation
         self.robot_init_qpos_noise = robot_init_qpos_noise
-        kwargs.setdefault("control_mode", "pd_ee_delta_pose")
+        if kwargs.get("control_mode") is None:  # absent or None (what ManiSkill's scripts pass without the flag)
+            kwargs["control_mode"] = DEFAULT_CONTROL_MODE
         if variation is None:
             kwargs.setdefault("reconfiguration_freq", 1)  # a new object at every reset
         self._prev_measures: dict[str, torch.Tensor] | None = None

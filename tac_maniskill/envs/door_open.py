@@ -29,6 +29,7 @@ from mani_skill.utils.registration import register_env
 from mani_skill.utils.structs import Articulation
 
 from tac_maniskill.assets.door import HINGE_GAP, handle_pivot
+from tac_maniskill.assets.variations import TASK_GROUPS
 from tac_maniskill.envs.base import TACBaseEnv, pose_from_xyz_yaw
 from tac_maniskill.envs.building import add_link_geometry
 
@@ -64,7 +65,14 @@ class DoorOpenEnv(TACBaseEnv):
 
     def __init__(self, *args, handle_family: str = "simple", **kwargs):
         """``handle_family``: the variation group, "simple" (cuboid and cylinder handles, the
-        default), "complex" (cranked, curved, knob), "config_a" or "config_b"."""
+        default), "complex" (cranked, curved, knob), "config_a" or "config_b". None is refused:
+        variations are drawn within one family, never across them (leave the argument out for
+        the default)."""
+        if handle_family is None:
+            raise ValueError(
+                f"handle_family=None is not a handle family; allowed {list(TASK_GROUPS['door_open'])} "
+                f"(leave it out for the default {self.DEFAULT_GROUP!r}; variations are drawn within one family)"
+            )
         super().__init__(*args, variation_group=handle_family, **kwargs)
 
     def _build_objects(self, geometries):
