@@ -73,7 +73,7 @@ def test_invalid_specs_raise_naming_field_and_range(make, match):
 @pytest.mark.parametrize(
     "cls, data, match",
     [
-        (A.BlockSpec, {"size": [0.1, 0.1, 0.1], "colour": "red"}, r"unknown BlockSpec fields \['colour'\]; allowed \['size'\]"),
+        (A.BlockSpec, {"size": [0.1, 0.1, 0.1], "colour": "red"}, r"unknown BlockSpec fields \['colour'\]; allowed \['chamfer', 'size'\]"),
         (A.BlockSpec, {"kind": "door", "size": [0.1, 0.1, 0.1]}, r"spec kind 'door' does not match BlockSpec \(expected 'block'\)"),
         (A.BlockSpec, {}, r"BlockSpec spec is missing fields \['size'\]"),
         (A.BlockSpec, [0.1, 0.1, 0.1], r"BlockSpec spec must be a JSON object, got list"),
@@ -121,7 +121,7 @@ def test_every_handle_family_is_watertight_with_door_keypoints(family):
         for name, link in geometry.links.items():
             for shape in link.shapes:
                 mesh = A.shape_to_trimesh(shape)
-                assert mesh.is_watertight and mesh.volume > 0, (family, name, shape)
+                assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0, (family, name, shape)
         assert set(geometry.keypoints) == {"handle_root", "handle_middle", "handle_end", "handle_top"}
         assert all(link == "handle" for link, _ in geometry.keypoints.values())
         kp = {name: np.asarray(p) for name, (_, p) in geometry.keypoints.items()}
@@ -486,3 +486,189 @@ def test_cli_rejects_bad_values(argv, message, tmp_path, capsys):
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "never").exists()
+
+
+# ------------------------------------------------------------------------------------ shape fields
+#: SHA-256 (first 16 hex digits) of each shipped group's JSON (``json.dumps(group, sort_keys=True)``)
+#: as written before the shape fields existed: those groups must never change.
+SHIPPED_GROUP_DIGESTS = {
+    ("button_press", "default"): "d4e221494ee4cf2e",
+    ("block_tumble", "default"): "cef5595c017fa516",
+    ("door_open", "simple"): "7c52cf0d0b5b83e4",
+    ("door_open", "complex"): "2b22e6d2968afa47",
+    ("door_open", "config_a"): "f0ca404ddcf5ea75",
+    ("door_open", "config_b"): "338ab614469f0688",
+}
+#: Digest of the sorted hull-cache entry names (``<key>-<mesh hash>``) of every mesh in the
+#: shipped door groups (44 curved levers), as before the shape fields existed.
+SHIPPED_HULL_KEYS = (44, "fca4081a00c3533a")
+
+
+def _digest(data) -> str:
+    import hashlib
+
+    text = data if isinstance(data, str) else json.dumps(data, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def test_shipped_groups_regenerate_unchanged():
+    for (task, group), digest in SHIPPED_GROUP_DIGESTS.items():
+        shipped = json.loads((variations.assets_dir() / "variations" / f"{task}.json").read_text())
+        assert _digest(shipped["groups"][group]) == digest, f"the shipped {task}/{group} split changed"
+        assert _digest(json.loads(json.dumps(A.make_splits(task)))["groups"][group]) == digest, f"make_splits no longer gives {task}/{group}"
+
+
+def test_shipped_hull_cache_keys_unchanged():
+    keys = set()
+    for group in ("simple", "complex", "config_a", "config_b"):
+        for split in A.SPLITS:
+            for spec in A.load_variations("door_open", split, group):
+                for shape in A.generate(spec).links["handle"].shapes:
+                    if isinstance(shape, A.MeshShape):
+                        keys.add(f"{shape.key}-{hulls.mesh_hash(shape.mesh)}")
+    assert (len(keys), _digest("\n".join(sorted(keys)))) == SHIPPED_HULL_KEYS
+
+
+def test_shape_fields_at_default_are_left_out_of_the_json():
+    shape_fields = {
+        "door": {"curve_bend", "crank_drop", "crank_position", "knob_radius_ratio", "knob_smooth_visual", "paddle_thickness", "paddle_height", "handle_section", "section_aspect", "handle_backing"},
+        "button": {"cap_shape", "spring_stiffness"},
+        "block": {"chamfer"},
+    }
+    for spec in (door(handle_family="curved"), button(), A.BlockSpec(size=(0.1, 0.12, 0.14))):
+        assert set(type(spec).SHAPE_FIELDS) == shape_fields[spec.kind]
+        data = spec.to_dict()
+        assert not shape_fields[spec.kind] & set(data), data
+        assert A.spec_from_dict(data) == spec
+    # the same spec written with its defaults spelt out reads back equal, with the same hash
+    spelt = {**door(handle_family="knob").to_dict(), "knob_radius_ratio": 0.9, "handle_backing": "rosette", "curve_bend": float(np.deg2rad(50.0))}
+    assert A.spec_from_dict(spelt).spec_hash() == door(handle_family="knob").spec_hash()
+    # a non-default shape field is written, read back and changes the hash
+    knob = door(handle_family="knob", knob_radius_ratio=1.2, knob_smooth_visual=True, handle_backing="none")
+    assert {"knob_radius_ratio", "knob_smooth_visual", "handle_backing"} <= set(knob.to_dict())
+    assert A.spec_from_dict(json.loads(json.dumps(knob.to_dict()))) == knob
+    assert knob.spec_hash() != door(handle_family="knob").spec_hash()
+    block = A.BlockSpec(size=(0.1, 0.12, 0.14), chamfer=0.005)
+    assert block.to_dict()["chamfer"] == 0.005 and block.spec_hash() != A.BlockSpec(size=(0.1, 0.12, 0.14)).spec_hash()
+
+
+@pytest.mark.parametrize(
+    "make, match",
+    [
+        (lambda: door(handle_family="curved", curve_bend=0.2), r"DoorSpec\.curve_bend=0\.2 is out of range; allowed \[0\.35, 1\.4\]"),
+        (lambda: door(handle_family="cranked", crank_drop=0.7), r"DoorSpec\.crank_drop=0\.7 is out of range; allowed \[0\.2, 0\.6\]"),
+        (lambda: door(handle_family="cranked", crank_position=0.4), r"DoorSpec\.crank_position=0\.4 is out of range; allowed \[0\.5, 1\.0\]"),
+        (lambda: door(handle_family="cranked", crank_position=0.9), r"DoorSpec\.crank_position=0\.9 leaves less than 3 cm of grip past the crank; allowed \[0\.5, 0\.7500\] or 1\.0"),
+        (lambda: door(handle_family="cranked", handle_thickness=0.03, crank_position=0.6, crank_drop=0.25), r"DoorSpec\.crank_drop=0\.25 is too small for a Z-shaped lever .*allowed \[0\.3000, 0\.6\]"),
+        (lambda: door(handle_family="knob", knob_radius_ratio=2.0), r"DoorSpec\.knob_radius_ratio=2\.0 is out of range; allowed \[0\.7, 1\.5\]"),
+        (lambda: door(handle_family="knob", knob_smooth_visual=1), r"DoorSpec\.knob_smooth_visual=1 must be true or false"),
+        (lambda: door(handle_family="config_a", paddle_thickness=0.03), r"DoorSpec\.paddle_thickness=0\.03 is out of range; allowed \[0\.008, 0\.02\]"),
+        (lambda: door(handle_family="config_b", paddle_height=0.01), r"DoorSpec\.paddle_height=0\.01 is out of range; allowed \[0\.022, 0\.05\]"),
+        (lambda: door(handle_section="hexagon"), r"DoorSpec\.handle_section='hexagon' is not allowed; choose one of \['default', 'round', 'rectangular', 'rounded_rectangle'\]"),
+        (lambda: door(handle_section="rectangular", section_aspect=2.5), r"DoorSpec\.section_aspect=2\.5 is out of range; allowed \[0\.6, 1\.8\]"),
+        (lambda: door(handle_section="round", section_aspect=1.3), r"DoorSpec\.section_aspect=1\.3 must be 1\.0 for handle_section='round'"),
+        (lambda: door(handle_backing="escutcheon"), r"DoorSpec\.handle_backing='escutcheon' is not allowed; choose one of \['rosette', 'back_plate', 'none'\]"),
+        (lambda: door(handle_family="cuboid", curve_bend=1.0), r"DoorSpec\.curve_bend=1\.0 only applies to 'curved' handles, not 'cuboid'; leave it at its default"),
+        (lambda: door(handle_family="knob", paddle_height=0.04), r"DoorSpec\.paddle_height=0\.04 only applies to config_a / config_b handles, not 'knob'"),
+        (lambda: door(handle_family="config_a", handle_section="round"), r"DoorSpec\.handle_section='round' does not apply to handle_family='config_a'"),
+        (lambda: button(cap_shape="concave"), r"ButtonSpec\.cap_shape='concave' is not allowed; choose one of \['flat', 'domed'\]"),
+        (lambda: button(spring_stiffness=50.0), r"ButtonSpec\.spring_stiffness=50\.0 is out of range; allowed \[100\.0, 800\.0\]"),
+        (lambda: A.BlockSpec(size=(0.1, 0.1, 0.1), chamfer=0.02), r"BlockSpec\.chamfer=0\.02 is out of range; allowed \[0\.0, 0\.012\]"),
+        (lambda: A.BlockSpec(size=(0.08, 0.1, 0.1), chamfer=0.01), r"BlockSpec\.chamfer=0\.01 is too large for size=\(0\.08, 0\.1, 0\.1\); allowed \[0\.0, 0\.0080\]"),
+    ],
+)
+def test_invalid_shape_fields_raise_naming_field_and_range(make, match):
+    with pytest.raises(ValueError, match=match):
+        make()
+
+
+def _varied_specs(n: int = 4, seed: int = 5) -> list:
+    rng = np.random.default_rng(seed)
+    specs = [A.sample_varied_door_spec(rng, f) for f in A.HANDLE_FAMILIES for _ in range(n)]
+    specs += [A.sample_varied_button_spec(rng) for _ in range(3 * n)] + [A.sample_varied_block_spec(rng) for _ in range(3 * n)]
+    # every section on every bar family, every backing, both cap shapes and the Z crank
+    specs += [door(handle_family=f, handle_section=s, section_aspect=1.0 if s == "round" else 1.4) for f in A.BAR_HANDLE_FAMILIES for s in A.HANDLE_SECTIONS[1:]]
+    specs += [door(handle_family="cranked", crank_position=0.6, crank_drop=0.5, handle_section=s) for s in A.HANDLE_SECTIONS]
+    specs += [door(handle_backing=b) for b in A.HANDLE_BACKINGS]
+    specs += [button(cap_shape="domed", button_shape=s) for s in A.BUTTON_SHAPES]
+    return specs
+
+
+def test_varied_shapes_are_watertight_with_consistent_winding_and_keypoints_on_the_surface():
+    specs = _varied_specs()
+    assert {s.section() for s in specs if isinstance(s, A.DoorSpec)} == {"round", "rectangular", "rounded_rectangle", "paddle"}
+    assert {s.cap_shape for s in specs if isinstance(s, A.ButtonSpec)} == set(A.CAP_SHAPES)
+    assert any(s.chamfer > 0 for s in specs if isinstance(s, A.BlockSpec))
+    for spec in specs:
+        geometry = A.generate(spec)
+        for name, link in geometry.links.items():
+            for shape in link.shapes:
+                mesh = A.shape_to_trimesh(shape)
+                assert mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0, (spec, name, shape)
+        for name, (link, point) in geometry.keypoints.items():
+            if name != "handle_middle":  # the lever's middle is on its axis, inside the bar
+                assert _surface_distance(geometry, link, point) < 1e-3, (spec, name)
+
+
+def test_shape_fields_change_the_geometry():
+    def handle_bounds(spec):
+        return A.link_to_trimesh(A.generate(spec).links["handle"]).bounds
+
+    # curved: the tip drops by R (1 - cos bend) with R = L / bend
+    for bend in (0.4, 0.87, 1.3):
+        spec = door(handle_family="curved", curve_bend=bend)
+        tip = A.generate(spec).keypoints["handle_end"][1]
+        assert tip[2] == pytest.approx(-spec.handle_length / bend * (1 - np.cos(bend)))
+    # cranked: the drop reaches crank_drop x L (+ half the bar); a Z's grip is below the bar
+    for drop in (0.25, 0.5):
+        assert handle_bounds(door(handle_family="cranked", crank_drop=drop))[0, 2] == pytest.approx(-drop * 0.12)
+    z = door(handle_family="cranked", crank_position=0.6, crank_drop=0.5)
+    kp = {k: p for k, (_, p) in A.generate(z).keypoints.items()}
+    assert kp["handle_top"][1] > 0.6 * 0.12 and kp["handle_top"][2] == pytest.approx(-0.06 + 0.01)
+    assert handle_bounds(z)[0, 2] == pytest.approx(-0.06 - 0.01) and handle_bounds(z)[1, 1] == pytest.approx(0.12)
+    # knob: the ball's radius; a smooth visual has more faces, the same collision sphere
+    coarse, smooth = (A.generate(door(handle_family="knob", knob_radius_ratio=1.2, knob_smooth_visual=v)).links["handle"].shapes[-1] for v in (False, True))
+    assert coarse.radius == smooth.radius == pytest.approx(0.024)
+    assert len(A.shape_to_trimesh(smooth).faces) >= 16 * len(A.shape_to_trimesh(coarse).faces)
+    # paddles: thickness along x, height along z (config_b's root keeps its height)
+    for family in ("config_a", "config_b"):
+        paddle = A.generate(door(handle_family=family, paddle_thickness=0.016, paddle_height=0.04)).links["handle"].shapes[1:]
+        assert {s.half_size[0] for s in paddle if isinstance(s, A.BoxShape)} == {0.008}
+        assert 0.02 in {s.half_size[2] for s in paddle if isinstance(s, A.BoxShape)} and paddle[-1].radius == 0.02
+    # sections: a rectangular bar's height is section_aspect x thickness; rounded corners cut its volume
+    rect = door(handle_section="rectangular", section_aspect=1.5)
+    rounded = door(handle_section="rounded_rectangle", section_aspect=1.5)
+    assert handle_bounds(rect)[1, 2] == pytest.approx(0.015) and handle_bounds(rounded)[1, 2] == pytest.approx(0.015)
+    bar = lambda spec: A.shape_to_trimesh(A.generate(spec).links["handle"].shapes[1])  # noqa: E731
+    assert 0.9 * bar(rect).volume < bar(rounded).volume < 0.99 * bar(rect).volume
+    # backing: rosette, back plate or nothing on the panel
+    panel = lambda spec: A.generate(spec).links["door"].shapes  # noqa: E731
+    assert [type(s).__name__ for s in panel(door())] == ["BoxShape", "CylinderShape"]
+    assert [type(s).__name__ for s in panel(door(handle_backing="back_plate"))] == ["BoxShape", "BoxShape"]
+    assert len(panel(door(handle_backing="none"))) == 1
+    # domed button: the centre keeps button_height, the rim is lower
+    dome = A.generate(button(cap_shape="domed"))
+    assert dome.keypoints["button_center"][1][2] == pytest.approx(0.02) and dome.keypoints["button_rim"][1][2] < 0.02 - 0.005
+    # chamfered block: the closed-form volume (the density's) is the mesh's
+    for size, chamfer in (((0.1, 0.12, 0.14), 0.01), ((0.07, 0.16, 0.09), 0.007)):
+        spec = A.BlockSpec(size=size, chamfer=chamfer)
+        (shape,) = A.generate(spec).links["block"].shapes
+        assert isinstance(shape, A.MeshShape) and shape.mesh.is_convex
+        assert shape.mesh.volume == pytest.approx(spec.volume(), rel=1e-9) and spec.volume() < np.prod(size)
+    assert A.BlockSpec(size=(0.1, 0.12, 0.14)).volume() == float(np.prod((0.1, 0.12, 0.14)))
+
+
+def test_convex_meshes_get_one_hull_without_coacd(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "coacd", None)  # importing coacd now fails
+    for spec in (A.BlockSpec(size=(0.1, 0.12, 0.14), chamfer=0.01), button(cap_shape="domed"), door(handle_section="rounded_rectangle")):
+        meshes = [s for link in A.generate(spec).links.values() for s in link.shapes if isinstance(s, A.MeshShape)]
+        assert meshes
+        for shape in meshes:
+            _, hull_paths = A.hull_files(shape.mesh, shape.key, root=tmp_path)
+            assert len(hull_paths) == 1
+            hull = trimesh.load(hull_paths[0], force="mesh")
+            assert hull.volume == pytest.approx(shape.mesh.volume, rel=1e-6)
+    # a non-convex mesh still needs coacd
+    with pytest.raises(ImportError):
+        curved = A.generate(door(handle_family="curved", curve_bend=1.2)).links["handle"].shapes[-1]
+        A.hull_files(curved.mesh, curved.key, root=tmp_path)

@@ -31,9 +31,13 @@ from tac_maniskill.assets.shapes import (
     shape_to_trimesh,
 )
 from tac_maniskill.assets.specs import (
+    BAR_HANDLE_FAMILIES,
     BUTTON_SHAPES,
+    CAP_SHAPES,
     COMPLEX_HANDLE_FAMILIES,
+    HANDLE_BACKINGS,
     HANDLE_FAMILIES,
+    HANDLE_SECTIONS,
     SIMPLE_HANDLE_FAMILIES,
     SPEC_TYPES,
     BlockSpec,
@@ -42,6 +46,9 @@ from tac_maniskill.assets.specs import (
     sample_block_spec,
     sample_button_spec,
     sample_door_spec,
+    sample_varied_block_spec,
+    sample_varied_button_spec,
+    sample_varied_door_spec,
     spec_from_dict,
 )
 from tac_maniskill.assets.variations import (
@@ -74,10 +81,14 @@ def generate(spec: Spec) -> ObjectGeometry:
 
 
 __all__ = [
+    "BAR_HANDLE_FAMILIES",
     "BUTTON_SHAPES",
+    "CAP_SHAPES",
     "COMPLEX_HANDLE_FAMILIES",
     "DOOR_GROUPS",
+    "HANDLE_BACKINGS",
     "HANDLE_FAMILIES",
+    "HANDLE_SECTIONS",
     "SIMPLE_HANDLE_FAMILIES",
     "SPEC_TYPES",
     "SPLITS",
@@ -110,6 +121,9 @@ __all__ = [
     "sample_block_spec",
     "sample_button_spec",
     "sample_door_spec",
+    "sample_varied_block_spec",
+    "sample_varied_button_spec",
+    "sample_varied_door_spec",
     "shape_to_trimesh",
     "spec_from_dict",
     "write_splits",

@@ -57,11 +57,14 @@ def _valid_entry(entry: Path) -> list[Path] | None:
 
 
 def decompose(mesh: trimesh.Trimesh) -> list[trimesh.Trimesh]:
-    """Convex decomposition with coacd (in-process). Raises if the mesh is not watertight."""
-    import coacd
-
+    """Convex decomposition with coacd (in-process); a convex mesh is its own single hull and
+    skips coacd. Raises if the mesh is not watertight."""
     if not mesh.is_watertight:
         raise ValueError("coacd input mesh must be watertight (build meshes as closed single bodies)")
+    if mesh.is_convex:
+        return [mesh.convex_hull]
+    import coacd
+
     coacd.set_log_level("error")
     parts = coacd.run_coacd(coacd.Mesh(np.asarray(mesh.vertices), np.asarray(mesh.faces)), threshold=COACD_THRESHOLD, seed=0)
     hulls = [trimesh.Trimesh(v, f).convex_hull for v, f in parts]

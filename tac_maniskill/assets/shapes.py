@@ -41,6 +41,9 @@ class CylinderShape:
 class SphereShape:
     radius: float
     pos: Vec3 = (0.0, 0.0, 0.0)
+    #: icosphere subdivisions of its triangle mesh (meshes, previews; 2: 320 faces, 4: 5120);
+    #: the collision is an exact sphere whatever this is
+    visual_subdivisions: int = 2
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,7 +106,7 @@ def shape_to_trimesh(shape: Shape) -> trimesh.Trimesh:
         m.apply_transform(_transform(shape.pos, shape.quat))
         return m
     if isinstance(shape, SphereShape):
-        m = trimesh.creation.icosphere(subdivisions=2, radius=shape.radius)
+        m = trimesh.creation.icosphere(subdivisions=shape.visual_subdivisions, radius=shape.radius)
         m.apply_translation(shape.pos)
         return m
     if isinstance(shape, MeshShape):

@@ -50,7 +50,7 @@ class BlockTumbleEnv(TACBaseEnv):
             builder = self.scene.create_actor_builder()
             builder.set_scene_idxs([i])
             builder.initial_pose = sapien.Pose(p=[0.2, 0, spec.size[2] / 2])
-            density = BlockSpec.MASS / float(np.prod(spec.size))
+            density = BlockSpec.MASS / spec.volume()  # chamfered blocks weigh the same
             add_link_geometry(builder, geom.links["block"], material=material, density=density)
             actors.append(builder.build(name=f"block-{i}"))
         self.block = Actor.merge(actors, name="block")

@@ -1,7 +1,8 @@
 """TAC-ButtonPress-v1: press a spring-loaded button on top of a box with the closed gripper.
 
-**Randomisations** (per variation: box size, button shape/size and position on the box top;
-per episode, below): the box's xy position and yaw on the table.
+**Randomisations** (per variation: box size, button shape/size and position on the box top,
+and in the ``varied`` group the travel, cap shape and return spring; per episode, below):
+the box's xy position and yaw on the table.
 
 **Success**: the button is pressed past ``PRESS_FRACTION`` of its travel.
 
@@ -28,7 +29,6 @@ BOX_Y_RANGE = (-0.10, 0.10)  #: m
 BOX_YAW_RANGE = (-0.26, 0.26)  #: rad (±15°)
 
 PRESS_FRACTION = 0.6  #: success threshold on the press depth / travel
-BUTTON_STIFFNESS = 300.0  #: return spring, N/m
 BUTTON_DAMPING = 5.0  #: N·s/m
 JOINT_DOWN = sapien.Pose(q=[0.7071068, 0.0, 0.7071068, 0.0])  # joint x axis -> world -z
 
@@ -63,7 +63,8 @@ class ButtonPressEnv(TACBaseEnv):
             arts.append(builder.build(name=f"button_box-{i}", fix_root_link=True))
         self.button_box = Articulation.merge(arts, name="button_box", merge_links=True)
         joint = self.button_box.active_joints[0]
-        joint.set_drive_properties(stiffness=BUTTON_STIFFNESS, damping=BUTTON_DAMPING)
+        for obj, spec in zip(joint._objs, self.episode_specs):  # each button its own spring (ButtonSpec.spring_stiffness, N/m)
+            obj.set_drive_properties(spec.spring_stiffness, BUTTON_DAMPING)
         joint.set_drive_target(torch.zeros(self.num_envs, device=self.device))
         joint.set_friction(0.0)
         for obj in self.button_box.links_map["button"]._objs:
