@@ -45,6 +45,12 @@ class Args:
     clone_dir: Path | None = Path("results/ppo/clones")
     """JSONs of ``pretrain_bc.py`` (behaviour clones of the scripted plan, no PPO): a table of
     their held-out success of their own, ``<out>/clones.json``"""
+    random_dir: Path | None = Path("results/ppo/random")
+    """``<env id>/<method>.json`` from ``evaluate_random.py``: the uniformly random policy's
+    success on the same held-out variations, ``random_<method>`` rows and flat lines"""
+    threshold: float = 0.8
+    """sample efficiency: the policy steps at which a method's mean held-out success first
+    reaches this (``steps_to_<threshold>``)"""
     keep_committed: bool = True
     """also report the histories already copied to ``<out>/runs/`` by an earlier report (runs
     whose folders are gone, e.g. from an earlier session); a finished run found under
@@ -97,11 +103,33 @@ def load_runs(run_dirs: list[Path], out: Path | None = None, sampled_dir: Path |
     return runs
 
 
-def summarise(runs: dict) -> dict:
+def mean_curve(seeds: list, key: str = "success_rate") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(steps, mean, std)`` over seeds of a success key vs policy steps, each seed's curve
+    linearly interpolated on the union of the evaluation steps (held flat past its last one)."""
+    seeds = [[e for e in s if key in e] for s in seeds]
+    seeds = [s for s in seeds if s]
+    if not seeds:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    steps = np.array(sorted({e["env_steps"] for s in seeds for e in s}))
+    curves = np.array([np.interp(steps, [e["env_steps"] for e in s], [e[key] for e in s]) for s in seeds])
+    return steps, curves.mean(0), curves.std(0)
+
+
+def steps_to(seeds: list, threshold: float, key: str = "success_rate") -> int | None:
+    """Policy steps at which the mean over seeds first reaches ``threshold`` (None: not within
+    the runs' budget)."""
+    steps, mean, _ = mean_curve(seeds, key)
+    hit = np.nonzero(mean >= threshold - 1e-9)[0]
+    return int(steps[hit[0]]) if len(hit) else None
+
+
+def summarise(runs: dict, threshold: float = 0.8) -> dict:
     """Final success per env id and method: ``mean``/``std``/``seeds`` with the policy's most
     likely actions and, over the runs whose last evaluation has it, ``sampled`` (mean, std,
-    seeds) with actions sampled from the policy."""
+    seeds) with actions sampled from the policy; ``steps_to_<threshold>`` (greedy, and in
+    ``sampled``): when the mean curve first reaches ``threshold``, None if never."""
     out: dict = {}
+    key = f"steps_to_{threshold:g}"
     for env_id, methods in runs.items():
         for method, seeds in methods.items():
             finals = [s[-1]["success_rate"] for s in seeds]
@@ -110,19 +138,44 @@ def summarise(runs: dict) -> dict:
                 "std": round(float(np.std(finals)), 4),
                 "seeds": len(finals),
                 "env_steps": int(min(s[-1]["env_steps"] for s in seeds)),
+                key: steps_to(seeds, threshold),
             }
             sampled = [s[-1]["success_rate_sampled"] for s in seeds if "success_rate_sampled" in s[-1]]
             if sampled:
-                entry["sampled"] = {"mean": round(float(np.mean(sampled)), 4), "std": round(float(np.std(sampled)), 4), "seeds": len(sampled)}
+                entry["sampled"] = {"mean": round(float(np.mean(sampled)), 4), "std": round(float(np.std(sampled)), 4), "seeds": len(sampled),
+                                    key: steps_to(seeds, threshold, "success_rate_sampled")}
             out.setdefault(env_id, {})[method] = entry
     return out
 
 
-def table(summary: dict) -> str:
-    lines = ["| task | method | ours: success mean (std) | seeds | sampled actions: mean (std), seeds | env steps | paper |",
-             "|---|---|---|---|---|---|---|"]
+def load_random(random_dir: Path | None) -> dict:
+    """``{env id: {method: success_rate}}`` of ``evaluate_random.py``'s JSONs."""
+    found: dict = {}
+    if random_dir is None or not random_dir.is_dir():
+        return found
+    for path in sorted(random_dir.glob("*/*.json")):
+        res = json.loads(path.read_text())
+        if res.get("env_id") in ENV_IDS and res.get("method") in METHODS:
+            found.setdefault(res["env_id"], {})[res["method"]] = {"mean": round(float(res["success_rate"]), 4), "episodes": len(res["results"])}
+    return found
+
+
+def _steps(v) -> str:
+    return "not within budget" if v is None else f"{v // 1000}k" if v >= 1000 else str(v)
+
+
+def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> str:
+    """The results table: per task the four methods, then their variants, then the random
+    floor (``random_<method>``); a learned row whose greedy and sampled means are both at or
+    below its action space's random row is marked so."""
+    random = random or {}
+    key = f"steps_to_{threshold:g}"
+    lines = [f"| task | method | ours: success mean (std) | seeds | sampled actions: mean (std), seeds | steps to {threshold:g} (greedy / sampled) "
+             f"| env steps | paper |",
+             "|---|---|---|---|---|---|---|---|"]
     for env_id in ENV_IDS:
-        variants = sorted((m for m in summary.get(env_id, {}) if m not in METHODS), key=lambda m: (METHODS.index(parse_method_label(m)[0]), m))
+        variants = sorted((m for m in summary.get(env_id, {}) if m not in METHODS and not m.startswith("random_")),
+                          key=lambda m: (METHODS.index(parse_method_label(m)[0]), m))
         for method in list(METHODS) + variants:
             s = summary.get(env_id, {}).get(method)
             paper = PAPER[env_id].get(method)
@@ -130,7 +183,13 @@ def table(summary: dict) -> str:
             ours = f"{s['mean']:.3f} ({s['std']:.3f})" if s else "not run"
             sm = s.get("sampled") if s else None
             sampled = f"{sm['mean']:.3f} ({sm['std']:.3f}), {sm['seeds']}" if sm else "–"
-            lines.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {sampled} | {s['env_steps'] if s else '–'} | {paper_s} |")
+            floor = random.get(env_id, {}).get(parse_method_label(method)[0])
+            if s and floor is not None and s["mean"] <= floor["mean"] and (sm is None or sm["mean"] <= floor["mean"]):
+                ours += " (not above random)"
+            eff = f"{_steps(s[key])} / {_steps(sm[key]) if sm else '–'}" if s and key in s else "–"
+            lines.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {s['env_steps'] if s else '–'} | {paper_s} |")
+        for method, r in random.get(env_id, {}).items():
+            lines.append(f"| {env_id} | random_{method} | {r['mean']:.3f} | – | ({r['episodes']} episodes) | – | 0 | – |")
     return "\n".join(lines) + "\n"
 
 
@@ -171,21 +230,24 @@ def clone_table(clones: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_curves(runs: dict, out: Path) -> list[Path]:
+def plot_curves(runs: dict, out: Path, random: dict | None = None) -> list[Path]:
+    """``curves_<env id>.png``: held-out success vs policy steps, mean ± std over seeds per
+    method, and each action space's random-policy success as a dashed flat line."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    random = random or {}
     paths = []
     for env_id, methods in runs.items():
         fig, ax = plt.subplots(figsize=(8, 3.5))
         for method, seeds in sorted(methods.items()):
-            steps = sorted({e["env_steps"] for s in seeds for e in s})
-            curves = np.array([np.interp(steps, [e["env_steps"] for e in s], [e["success_rate"] for e in s]) for s in seeds])
-            mean, std = curves.mean(0), curves.std(0)
+            steps, mean, std = mean_curve(seeds)
             ax.plot(steps, mean, label=f"{method} ({len(seeds)} seeds)")
             ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
+        for k, (method, r) in enumerate(sorted(random.get(env_id, {}).items())):
+            ax.axhline(r["mean"], ls="--", lw=1, color=f"C{k % 10}", alpha=0.7, label=f"random {method}")
         ax.set_xlabel("policy steps")
         ax.set_ylabel("success on held-out variations")
         ax.set_ylim(-0.02, 1.02)
@@ -206,15 +268,19 @@ def main(args: Args) -> dict:
         raise FileNotFoundError(f"no finished runs with eval.json under {[str(d) for d in run_dirs]}"
                                 + (f" and none in {args.out / 'runs'}" if args.keep_committed else ""))
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = summarise(runs)
+    summary = summarise(runs, args.threshold)
+    random = load_random(args.random_dir)
+    for env_id, methods in random.items():
+        for method, r in methods.items():
+            summary.setdefault(env_id, {})[f"random_{method}"] = r
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    text = table(summary)
+    text = table(summary, random, args.threshold)
     if args.clone_dir is not None and args.clone_dir.is_dir():
         clones = summarise_clones(args.clone_dir)
         (args.out / "clones.json").write_text(json.dumps(clones, indent=2) + "\n")
         text += "\n" + clone_table(clones)
     (args.out / "table.md").write_text(text)
-    plot_curves(runs, args.out)
+    plot_curves(runs, args.out, random)
     print(text)
     return summary
 

@@ -34,22 +34,29 @@ from tqdm import tqdm
 from tac_maniskill.training import (
     HOLD_STEPS,
     PAPER_PPO,
+    PAPER_ROLLOUT_ENVS,
+    EvalEnvs,
     check_env_id,
     check_keypoints,
     check_method,
     env_factory,
     evaluate_policy,
     method_label,
+    ppo_update_sizes,
     prepare_run_dir,
-    rollout_n_steps,
     write_json,
 )
 from tac_maniskill.obs_norm import RunningObsNorm, obs_normalizers
+from tac_maniskill.ppo_diagnostics import UpdateDiagnostics
 
 REWARD_NORM_FILE = "reward_norm.pkl"
 
-#: Policy-step budget per task shared by all methods (see README).
-DEFAULT_BUDGET = {"TAC-ButtonPress-v1": 60_000, "TAC-BlockTumble-v1": 120_000, "TAC-DoorOpen-v1": 300_000}
+#: Policy-step budget per task shared by all methods: enough for discrete PPO from scratch.
+DEFAULT_BUDGET = {"TAC-ButtonPress-v1": 100_000, "TAC-BlockTumble-v1": 500_000, "TAC-DoorOpen-v1": 1_000_000}
+#: Held-out evaluations per run when --eval-every is not given (every budget / this many steps).
+DEFAULT_EVALS_PER_RUN = 10
+#: Settings of a run that --resume must not change (a run folder holds one configuration).
+RESUME_FIXED = ("rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef", "learning_rate", "keypoints", "priority_levels")
 
 
 @dataclass
@@ -66,7 +73,8 @@ class Args:
     env is built); held-out evaluation runs on the CPU simulator either way"""
     run_dir: Path = Path("runs")
     checkpoint_every: int = 5_000
-    eval_every: int = 20_000
+    eval_every: Optional[int] = None
+    """policy steps between held-out evaluations; default the budget / 10"""
     eval_variations: int = 15
     eval_sampled: bool = True
     """also evaluate with actions sampled from the policy (as in training), not only its most
@@ -81,38 +89,31 @@ class Args:
     """TAC methods: controllers composed per step; default the task's (training.PRIORITY_LEVELS)"""
     ent_coef: Optional[float] = None
     """entropy bonus; default the paper's (Table III: 0.01). Not part of the run's label (nor are
-    --learning-rate and --rollout-envs): give runs that change them a --tag or their own --run-dir"""
+    --learning-rate, --rollout-envs, --reward-norm and --obs-norm): give runs that change them a
+    --tag or their own --run-dir (--resume refuses a changed setting)"""
     learning_rate: Optional[float] = None
     """Adam step size; default the paper's (Table III: 2.5e-4)"""
-    rollout_envs: int = 0
-    """0 (default): each env process collects n_steps per PPO update (an update every
-    n_steps x num_envs samples); k >= 1: an update sees n_steps x k samples however many env
-    processes run, as with the paper's ~20 parallel envs (--rollout-envs 20): each process
-    collects n_steps x k / num_envs steps. On the block (10 descriptor keypoints, 60k steps,
-    2 processes) --rollout-envs 20 ended at 0.0 held-out success (0.07-0.4 on the way), the
-    default at 0.2 (0-0.4): no gain, so the default keeps the more frequent updates."""
+    rollout_envs: int = PAPER_ROLLOUT_ENVS
+    """samples per PPO update = n_steps x this, however many env processes collect them (the
+    paper's ~20 parallel envs: 2400, door 4800); 0: n_steps per process (one process: 120)"""
     minibatch_size: Optional[int] = None
-    """samples per PPO minibatch; default the paper's split of an update's samples into
-    n_minibatches (Table III: 30, door 40). The paper's ~20 envs gave minibatches of 80 samples (door 120);
-    with 1 env process the default split leaves 4 (door 6), and SB3 normalises the advantages
-    within each minibatch. Such runs are filed as ``<label>-mb<n>``. Must divide the update's
-    samples (n_steps x num_envs). With 1 process, 60 samples (block) or 120 (door) make 8
-    gradient steps per update instead of 120 (door 160): about the paper's gradient steps per
-    sample, but each update then barely moves the policy (approx KL <= 0.004, clip fraction <= 0.02) and
-    the door learned slower (no success at 100k steps, 2 methods). On the block (Keypoints+Axes,
-    60k steps, 5 seeds) 60 samples gave 0.333 held-out greedy success against 0.040 with the
-    default split; the default stays (README, "Session 10 runs")."""
+    """samples per PPO minibatch; default the update's samples / n_minibatches (Table III: 30,
+    door 40 -> 80, door 120). Runs that set it are filed as ``<label>-mb<n>``"""
+    reward_norm: bool = True
+    """divide rewards by a running estimate of the discounted return's std (SB3 VecNormalize,
+    reward only; checkpointed): keeps the value loss from swamping the clipped gradient"""
+    obs_norm: Literal["running", "none"] = "running"
+    """observation scaling inside the policy: running mean/std per feature (RunningObsNorm,
+    saved in the .zip), or none (raw: contact force in newtons beside offsets in metres)"""
     resume: bool = False
     force: bool = False
     device: str = "cpu"
     torch_threads: int = 1
     """intra-op threads of the learner process (the MLP is tiny; more threads only spin
     against the env processes for the cores)"""
-    normalize: bool = False
-    """standardise the observations inside the policy (tac_maniskill.obs_norm.RunningObsNorm,
-    statistics saved in the .zip) and scale the rewards by a running estimate of the return's
-    std during training (SB3 VecNormalize, reward only; its statistics are checkpointed), as
-    CleanRL's and the SB3 zoo's PPO do for state observations; runs are filed as ``<label>-norm``"""
+    record_actions: Optional[Path] = None
+    """write the pd_ee_delta_pose actions sent to the simulator to this .npz when the run ends
+    (one CPU env process; baselines/bench_training.py replays them on the bare task)"""
     init_from: Optional[Path] = None
     """start a new run from this SB3 .zip's policy and value weights (e.g. a behaviour-cloned
     policy, baselines/pretrain_bc.py) instead of a random initialisation; its observation and
@@ -134,16 +135,20 @@ class Args:
 
 
 def run_path(args: Args) -> Path:
-    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, args.normalize,
+    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, False,
                          init=args.init_from is not None, minibatch_size=args.minibatch_size, demos=args.demos is not None,
                          tag=args.tag)
     return args.run_dir / args.env_id / label / f"seed{args.seed}"
 
 
-def _rollout(args: Args) -> tuple[int, int]:
-    """``(n_steps per env process, samples per PPO update)`` of a run."""
-    n_steps = rollout_n_steps(PAPER_PPO[args.env_id].n_steps, args.rollout_envs, args.num_envs)
-    return n_steps, n_steps * args.num_envs
+def update_sizes(args: Args) -> dict[str, int]:
+    """Steps per env process, samples and minibatch size of one PPO update of this run."""
+    hp = PAPER_PPO[args.env_id]
+    return ppo_update_sizes(hp.n_steps, hp.n_minibatches, args.num_envs, args.rollout_envs, args.minibatch_size)
+
+
+def eval_every(args: Args, total: int) -> int:
+    return args.eval_every if args.eval_every is not None else max(1, total // DEFAULT_EVALS_PER_RUN)
 
 
 def _validate(args: Args) -> int:
@@ -171,12 +176,14 @@ def _validate(args: Args) -> int:
     if args.rollout_envs < 0:
         raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
     if args.minibatch_size is not None:
-        _, batch = _rollout(args)
+        batch = update_sizes(args)["samples"]
         if not 1 < args.minibatch_size <= batch or batch % args.minibatch_size:
             raise ValueError(f"minibatch_size={args.minibatch_size}: allowed a divisor > 1 of the update's {batch} samples "
                              f"(n_steps x num_envs)")
-    if args.checkpoint_every <= 0 or args.eval_every <= 0:
-        raise ValueError("checkpoint_every and eval_every must be positive")
+    if args.checkpoint_every <= 0 or (args.eval_every is not None and args.eval_every <= 0):
+        raise ValueError(f"checkpoint_every={args.checkpoint_every} and eval_every={args.eval_every} must be positive")
+    if args.record_actions is not None and (args.num_envs != 1 or args.sim_backend != "physx_cpu"):
+        raise ValueError(f"--record-actions needs one CPU env process, not num_envs={args.num_envs} on {args.sim_backend}")
     if args.init_from is not None and not args.init_from.is_file():
         raise FileNotFoundError(f"--init-from {args.init_from}: no such file (an SB3 .zip)")
     if args.demos is not None:
@@ -184,32 +191,53 @@ def _validate(args: Args) -> int:
             raise ValueError("--demos: the demonstrations are TAC controller choices; ee_space has continuous actions")
         if not args.demos.is_file():
             raise FileNotFoundError(f"--demos {args.demos}: no such file (a .demos.npz from baselines/pretrain_bc.py)")
-        if args.normalize:
-            raise ValueError("--demos with --normalize: the demonstrations' observations are raw; use one or the other")
+        if args.obs_norm != "none":
+            raise ValueError(f"--demos with --obs-norm {args.obs_norm}: the demonstrations' observations are raw; pass --obs-norm none")
         from tac_maniskill.demo_ppo import check_demo_schedule
 
         check_demo_schedule(args.demo_coef, args.demo_decay)
-    if args.init_from is not None and args.normalize:
-        raise ValueError("--init-from with --normalize: the initial policy has no observation statistics; use one or the other")
+    if args.init_from is not None and args.obs_norm != "none":
+        raise ValueError(f"--init-from with --obs-norm {args.obs_norm}: the initial policy has no observation statistics; pass --obs-norm none")
     return total
 
 
-def _callbacks(args, out: Path, state: dict, total: int):
+def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
     from stable_baselines3.common.callbacks import BaseCallback
 
+    every = eval_every(args, total)
+    diagnostics = UpdateDiagnostics()
+
     class Progress(BaseCallback):
-        """tqdm bar, periodic checkpoints (with state.json), held-out evaluation and, with
-        ``--normalize``, the observation statistics."""
+        """tqdm bar, periodic checkpoints (with state.json), held-out evaluation, gradient
+        diagnostics per update (``diag/`` in TensorBoard), the observation statistics with
+        ``--obs-norm running``, and wall time by phase (``state.json`` ``timing``)."""
 
         def _on_training_start(self):
             self.pending: list[np.ndarray] = []  # raw observations of the current rollout
             self.bar = tqdm(total=total, initial=self.num_timesteps, desc=f"{args.env_id} {args.method} s{args.seed}", unit="step")
             self.next_ckpt = (self.num_timesteps // args.checkpoint_every + 1) * args.checkpoint_every
-            self.next_eval = (self.num_timesteps // args.eval_every + 1) * args.eval_every
+            self.next_eval = (self.num_timesteps // every + 1) * every
+            self.timing = state.setdefault("timing", {"rollout_s": 0.0, "update_s": 0.0, "eval_s": 0.0, "checkpoint_s": 0.0})
+            self.mark = time.perf_counter()
             if args.init_from is not None and not state["evals"]:  # the starting point of the curve
-                run_eval(self.model, args, out, state, self.logger)
+                self._timed("eval_s", run_eval, self.model, args, out, state, self.logger, eval_envs)
+
+        def _timed(self, key, fn, *a):
+            t = time.perf_counter()
+            res = fn(*a)
+            self.timing[key] += time.perf_counter() - t
+            self.excluded += time.perf_counter() - t
+            return res
+
+        def _lap(self, key):
+            now = time.perf_counter()
+            self.timing[key] += now - self.mark - self.excluded
+            self.mark, self.excluded = now, 0.0
+
+        excluded = 0.0
 
         def _on_rollout_start(self):
+            self._lap("update_s")
             # the observations of the last rollout enter the statistics only after the PPO
             # update on that rollout, so each update sees the normalisation its data was
             # collected with
@@ -218,8 +246,13 @@ def _callbacks(args, out: Path, state: dict, total: int):
                     norm.update(np.concatenate(self.pending))
                 self.pending = []
 
+        def _on_rollout_end(self):
+            self._lap("rollout_s")
+            diag = diagnostics(self.model, self.logger)
+            self.bar.set_postfix(clip_scale=f"{diag.get('clip_scale', 1.0):.2f}", refresh=False)
+
         def _on_step(self):
-            if args.normalize:
+            if args.obs_norm == "running":
                 self.pending.append(np.array(self.locals["new_obs"], dtype=np.float32))
             self.bar.update(self.training_env.num_envs)
             for info in self.locals.get("infos", []):
@@ -228,13 +261,14 @@ def _callbacks(args, out: Path, state: dict, total: int):
                     self.logger.record_mean("rollout/success", float(info.get("success", False)))
             if self.num_timesteps >= self.next_ckpt:
                 self.next_ckpt += args.checkpoint_every
-                save_checkpoint(self.model, out, state)
+                self._timed("checkpoint_s", save_checkpoint, self.model, out, state)
             if self.num_timesteps >= self.next_eval:
-                self.next_eval += args.eval_every
-                run_eval(self.model, args, out, state, self.logger)
+                self.next_eval += every
+                self._timed("eval_s", run_eval, self.model, args, out, state, self.logger, eval_envs)
             return True
 
         def _on_training_end(self):
+            self._lap("update_s")
             self.bar.close()
 
     return Progress()
@@ -257,10 +291,10 @@ def save_checkpoint(model, out: Path, state: dict) -> None:
     write_json(out / "state.json", state)
 
 
-def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
+def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs | None = None) -> dict:
     """Held-out success with the policy's most likely actions (``success_rate``) and, with
     ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded)."""
-    kw = dict(keypoints=args.keypoints, seed=args.seed, priority_levels=args.priority_levels)
+    kw = dict(keypoints=args.keypoints, seed=args.seed, priority_levels=args.priority_levels, envs=envs)
     res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), **kw)
     entry = {"env_steps": int(model.num_timesteps), "success_rate": res["success_rate"]}
     logger.record("eval/success_rate", res["success_rate"])
@@ -279,6 +313,39 @@ def run_eval(model, args: Args, out: Path, state: dict, logger) -> dict:
     write_json(out / "eval.json", state["evals"])
     write_json(out / "state.json", state)
     return res
+
+
+def make_model(args: Args, venv, algo=None, tensorboard_log: str | None = None):
+    """The PPO model of a new run over ``venv``: Table III's settings, the update sizes of
+    :func:`update_sizes` (by default the paper's 2400 samples a update in minibatches of 80,
+    door 4800 / 120, however many env processes) and ``--obs-norm``'s features extractor."""
+    from stable_baselines3 import PPO
+
+    algo = algo or PPO
+    hp = PAPER_PPO[args.env_id]
+    sizes = update_sizes(args)
+    policy_kwargs = dict(features_extractor_class=RunningObsNorm) if args.obs_norm == "running" else None
+    return algo(
+        "MlpPolicy", venv, policy_kwargs=policy_kwargs, n_steps=sizes["n_steps_per_env"], batch_size=sizes["minibatch"], n_epochs=hp.n_epochs,
+        gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
+        vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=args.learning_rate if args.learning_rate is not None else hp.learning_rate,
+        seed=args.seed, tensorboard_log=tensorboard_log, device=args.device, verbose=0,
+    )
+
+
+def _check_resume_config(args: Args, out: Path, venv) -> None:
+    """--resume continues the configuration the run folder holds; a changed setting is refused
+    (settings a run from before they existed did not record are not checked)."""
+    path = out / "config.json"
+    if not path.exists():
+        return
+    saved = json.loads(path.read_text())
+    for key in RESUME_FIXED:
+        mine = getattr(args, key)
+        if key in saved and saved[key] != mine:
+            venv.close()
+            raise ValueError(f"--resume of {out}: it was run with {key}={saved[key]!r}, not {mine!r}; "
+                             f"pass the same value, or give the new setting its own --tag or --run-dir")
 
 
 def init_weights(model, path: Path) -> None:
@@ -324,6 +391,8 @@ def _train(args: Args) -> Path:
     hp = PAPER_PPO[args.env_id]
     env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS,
                       priority_levels=args.priority_levels)
+    if args.record_actions is not None:
+        env_kwargs["action_log"] = str(args.record_actions)
     if args.sim_backend == "physx_cuda":
         from tac_maniskill.training import make_batched_vec_env
 
@@ -341,50 +410,51 @@ def _train(args: Args) -> Path:
         except ValueError:
             venv.close()
             raise
-    n_steps, batch = _rollout(args)
+    sizes = update_sizes(args)
     ckpt = out / "checkpoints" / "latest.zip"
     if args.resume and ckpt.exists():
         state = json.loads(state_path.read_text())
         if state.get("finished"):
             print(f"{out} is already finished ({state['timesteps']} steps)")
             return out
-        if args.normalize:
+        _check_resume_config(args, out, venv)
+        if args.reward_norm:
             saved = ckpt.parent / REWARD_NORM_FILE
             venv = VecNormalize.load(str(saved), venv) if saved.exists() else VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=hp.gamma)
         model = PPO.load(ckpt, env=venv, device=args.device, tensorboard_log=str(out / "tb"))
         print(f"resuming {out} at {model.num_timesteps} steps")
     else:
-        state = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
-                 "timesteps": 0, "evals": [], "finished": False, "start_time": time.time()}
+        config = {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()}
+        config["total_steps"], config["eval_every"] = total, eval_every(args, total)
+        config["update"] = {**sizes, "epochs": hp.n_epochs, "gradient_steps": hp.n_epochs * -(-sizes["samples"] // sizes["minibatch"])}
+        state = {"config": config, "timesteps": 0, "evals": [], "finished": False, "start_time": time.time()}
         write_json(out / "config.json", state["config"])
-        policy_kwargs = None
-        if args.normalize:
+        if args.reward_norm:
             venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=hp.gamma)
-            policy_kwargs = dict(features_extractor_class=RunningObsNorm)
-        model = PPO(
-            "MlpPolicy", venv, policy_kwargs=policy_kwargs, n_steps=n_steps, batch_size=args.minibatch_size or max(1, batch // hp.n_minibatches), n_epochs=hp.n_epochs,
-            gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
-            vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=args.learning_rate if args.learning_rate is not None else hp.learning_rate, seed=args.seed,
-            tensorboard_log=str(out / "tb"), device=args.device, verbose=0,
-        )
+        model = make_model(args, venv, PPO, tensorboard_log=str(out / "tb"))
         if args.init_from is not None:
             init_weights(model, args.init_from)
         write_json(state_path, state)
     if demos is not None:
         model.attach_demonstrations(*demos, args.demo_coef, args.demo_decay)
     state.setdefault("start_time", time.time())
+    eval_envs = EvalEnvs()
     remaining = total - model.num_timesteps
     if remaining > 0:
-        model.learn(remaining, callback=_callbacks(args, out, state, total), reset_num_timesteps=False, tb_log_name="ppo")
+        model.learn(remaining, callback=_callbacks(args, out, state, total, eval_envs), reset_num_timesteps=False, tb_log_name="ppo")
     save_checkpoint(model, out, state)
     model.save(out / "final.zip")
     if not state["evals"] or state["evals"][-1]["env_steps"] != model.num_timesteps:
-        run_eval(model, args, out, state, model.logger)
+        t = time.perf_counter()
+        run_eval(model, args, out, state, model.logger, eval_envs)
+        state.setdefault("timing", {}).setdefault("eval_s", 0.0)
+        state["timing"]["eval_s"] += time.perf_counter() - t
+    eval_envs.close()
     state["finished"] = True
     state["env_id"], state["method"], state["seed"] = args.env_id, args.method, args.seed
     write_json(state_path, state)
     write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
-                                    "priority_levels": args.priority_levels, "normalize": args.normalize,
+                                    "priority_levels": args.priority_levels, "reward_norm": args.reward_norm, "obs_norm": args.obs_norm,
                                     "minibatch_size": args.minibatch_size, "demos": None if args.demos is None else str(args.demos),
                                     "demo_coef": args.demo_coef if args.demos is not None else None,
                                     "demo_decay": args.demo_decay if args.demos is not None else None, "tag": args.tag,

@@ -150,6 +150,18 @@ def rollout_n_steps(n_steps: int, rollout_envs: int, num_envs: int) -> int:
     return n_steps if rollout_envs == 0 else max(1, round(n_steps * rollout_envs / num_envs))
 
 
+def ppo_update_sizes(n_steps: int, n_minibatches: int, num_envs: int, rollout_envs: int = PAPER_ROLLOUT_ENVS,
+                     minibatch_size: int | None = None) -> dict[str, int]:
+    """The sizes of one PPO update: ``n_steps_per_env`` (what each of ``num_envs`` env
+    processes or batched scenes collects), ``samples`` (n_steps_per_env × num_envs, the
+    rollout an update learns from) and ``minibatch`` (``minibatch_size``, default ``samples //
+    n_minibatches``). With the defaults an update is the paper's: n_steps × 20 samples (2400;
+    door 4800) in minibatches of 80 (door 120), whatever the number of processes."""
+    per_env = rollout_n_steps(n_steps, rollout_envs, num_envs)
+    samples = per_env * num_envs
+    return {"n_steps_per_env": per_env, "samples": samples, "minibatch": minibatch_size or max(1, samples // n_minibatches)}
+
+
 PAPER_PPO = {
     "TAC-ButtonPress-v1": PPOSettings(),
     "TAC-BlockTumble-v1": PPOSettings(vf_coef=0.1),
@@ -190,6 +202,36 @@ class HoldAction(gym.Wrapper):
             if terminated or truncated:
                 break
         return obs, total, terminated, truncated, info
+
+
+class ActionLog(gym.Wrapper):
+    """Keeps the actions sent to the task env, episode by episode, and writes them to ``path``
+    (``.npz``: ``actions`` (T, A) float32, ``episode_starts`` (E,) indices into ``actions``,
+    ``reset_seeds`` (E,) int64, -1 for an unseeded reset) when closed: what the simulator was
+    asked to do, for ``baselines/bench_training.py`` to replay on the bare task."""
+
+    def __init__(self, env: gym.Env, path):
+        super().__init__(env)
+        self.path = path
+        self.actions: list[np.ndarray] = []
+        self.episode_starts: list[int] = []
+        self.reset_seeds: list[int] = []
+
+    def reset(self, *, seed=None, options=None):
+        self.episode_starts.append(len(self.actions))
+        self.reset_seeds.append(-1 if seed is None else int(seed))
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        a = action.detach().cpu().numpy() if hasattr(action, "detach") else np.asarray(action)
+        self.actions.append(np.asarray(a, dtype=np.float32).reshape(-1))
+        return self.env.step(action)
+
+    def close(self):
+        if self.actions:
+            np.savez(self.path, actions=np.stack(self.actions), episode_starts=np.asarray(self.episode_starts, dtype=np.int64),
+                     reset_seeds=np.asarray(self.reset_seeds, dtype=np.int64))
+        return self.env.close()
 
 
 def _task_kwargs(env_id: str, method: str, split: str, variation: int | None, hold_steps: int, render_mode: str | None,
@@ -233,13 +275,17 @@ def make_policy_env(
     render_mode: str | None = None,
     handle_family: str | None = None,
     reward_mode: str = "dense",
+    action_log: str | None = None,
 ) -> gym.Env:
     """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method
-    (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`)."""
+    (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`; ``action_log``: an ``.npz``
+    path that receives the simulator-level actions when the env is closed, :class:`ActionLog`)."""
     kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode)
     if variation is None:
         kwargs["reconfiguration_freq"] = TRAIN_RECONFIGURE_EVERY
     env = gym.make(env_id, **kwargs)
+    if action_log is not None:
+        env = ActionLog(env, action_log)
     if method == "ee_space":
         from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
@@ -349,10 +395,37 @@ def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = Tru
     return {"return": ret, "success": success, "steps": steps}
 
 
+class EvalEnvs:
+    """Held-out evaluation envs kept alive between evaluations, one per (variation, settings):
+    building a task env (scene, objects, keypoint provider) costs about as much as the episode
+    it then runs, so a training run that evaluates every few thousand steps builds each once.
+    An episode is seeded by its reset, so a kept env replays the episode a new one would."""
+
+    def __init__(self):
+        self._envs: dict[tuple, gym.Env] = {}
+
+    def get(self, **kwargs) -> gym.Env:
+        key = tuple(sorted((k, str(v)) for k, v in kwargs.items()))
+        env = self._envs.get(key)
+        if env is None:
+            env = self._envs[key] = make_policy_env(**kwargs)
+        return env
+
+    def __len__(self) -> int:
+        return len(self._envs)
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+        self._envs.clear()
+
+
 def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_variation: int = 1, seed: int = 0,
                     deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
-                    video_path=None, progress: bool = False, priority_levels: int | None = None) -> dict:
-    """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return}]}``."""
+                    video_path=None, progress: bool = False, priority_levels: int | None = None,
+                    envs: EvalEnvs | None = None) -> dict:
+    """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return}]}``.
+    ``envs``: keep the envs there for the next call (default: build each and close it after its episode)."""
     import imageio
     from tqdm import tqdm
 
@@ -361,11 +434,13 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
     items = [(v, e) for v in variations for e in range(episodes_per_variation)]
     for k, (v, e) in enumerate(tqdm(items, desc=f"eval {env_id} {method}", disable=not progress)):
         record = video_path is not None and k == 0
-        env = make_policy_env(env_id, method, split="test", variation=v, keypoints=keypoints, priority_levels=priority_levels,
-                              render_mode="rgb_array" if record else None, handle_family=handle_family)
+        kwargs = dict(env_id=env_id, method=method, split="test", variation=v, keypoints=keypoints, priority_levels=priority_levels,
+                      render_mode="rgb_array" if record else None, handle_family=handle_family)
+        env = envs.get(**kwargs) if envs is not None and not record else make_policy_env(**kwargs)
         r = run_policy_episode(env, model, seed + 1000 * e + v, deterministic,
                                on_step=(lambda env=env: frames.append(np.asarray(env.render()))) if record else None)
-        env.close()
+        if envs is None or record:
+            env.close()
         results.append({"variation": int(v), "episode": e, "success": r["success"], "steps": r["steps"], "return": round(r["return"], 3)})
     if video_path is not None and frames:
         imageio.mimsave(video_path, [f[0] if f.ndim == 4 else f for f in frames], fps=10)

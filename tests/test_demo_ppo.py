@@ -126,7 +126,9 @@ def test_train_ppo_files_demo_runs_apart_checks_and_resumes_them(tmp_path, monke
     path = tmp_path / "button.demos.npz"
     np.savez(path, obs=obs, actions=actions, returns=np.zeros(n, np.float32), episode=np.zeros(n, np.int64))
     base = dict(env_id="TAC-ButtonPress-v1", method="tac_manual", total_steps=240, num_envs=1, run_dir=tmp_path,
-                checkpoint_every=120, eval_every=240, eval_variations=1, eval_sampled=False)
+                checkpoint_every=120, eval_every=240, eval_variations=1, eval_sampled=False, rollout_envs=1, obs_norm="none")
+    with pytest.raises(ValueError, match="--obs-norm running: the demonstrations' observations are raw"):
+        train_ppo.main(train_ppo.Args(**{**base, "obs_norm": "running"}, demos=path))
     with pytest.raises(ValueError, match="ee_space has continuous actions"):
         train_ppo.main(train_ppo.Args(**{**base, "method": "ee_space"}, demos=path))
     with pytest.raises(FileNotFoundError, match="--demos .*none.npz: no such file"):

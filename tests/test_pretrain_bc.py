@@ -61,7 +61,7 @@ def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
     # PPO from the cloned weights: evaluated before training, and the weights are the clone's
     ppo_args = dict(env_id="TAC-ButtonPress-v1", method="tac_keypoints_axes", keypoints="ground_truth", total_steps=120,
                     num_envs=1, run_dir=tmp_path / "runs", checkpoint_every=120, eval_every=120, eval_variations=1,
-                    eval_sampled=False, init_from=bc)
+                    eval_sampled=False, init_from=bc, rollout_envs=1, obs_norm="none")
     seen = {}
     real_eval = train_ppo.run_eval
 

@@ -108,7 +108,7 @@ def single_keypoint_policy(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("ppo")
     out = train_ppo.main(train_ppo.Args(env_id="TAC-BlockTumble-v1", method="tac_keypoints_axes", keypoints="ground_truth:top_center_2",
                                         total_steps=120, num_envs=1, run_dir=run_dir, checkpoint_every=120, eval_every=120,
-                                        eval_variations=1))
+                                        eval_variations=1, rollout_envs=1))
     return out / "final.zip"
 
 

@@ -24,7 +24,7 @@ from tac_maniskill.training import rollout_n_steps  # noqa: E402
 
 def small_args(tmp_path: Path, **kw) -> train_ppo.Args:
     base = dict(env_id="TAC-ButtonPress-v1", method="ee_space", total_steps=480, num_envs=1, run_dir=tmp_path,
-                checkpoint_every=120, eval_every=480, eval_variations=1)
+                checkpoint_every=120, eval_every=480, eval_variations=1, rollout_envs=1)  # 120-sample updates: quick
     base.update(kw)
     return train_ppo.Args(**base)
 
@@ -68,6 +68,29 @@ def test_batched_sim_path_trains(tmp_path, monkeypatch):
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and state["timesteps"] == 480 and state["config"]["sim_backend"] == "physx_cuda"
     assert (out / "final.zip").exists() and 0.0 <= state["evals"][-1]["success_rate"] <= 1.0
+
+
+def test_default_update_is_the_papers_on_any_number_of_processes(tmp_path):
+    """Table III per update, as with the paper's ~20 envs: 2400 samples in minibatches of 80
+    (door 4800 / 120), on 1 or N processes; the model train_ppo builds for one process has them
+    and config.json records them."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from tac_maniskill.training import env_factory
+
+    for num_envs in (1, 2, 3):
+        assert train_ppo.update_sizes(train_ppo.Args(env_id="TAC-BlockTumble-v1", num_envs=num_envs)) == {
+            "n_steps_per_env": 2400 // num_envs, "samples": 2400, "minibatch": 80}
+        assert train_ppo.update_sizes(train_ppo.Args(env_id="TAC-DoorOpen-v1", num_envs=num_envs))["minibatch"] == 120
+    assert train_ppo.update_sizes(train_ppo.Args(env_id="TAC-DoorOpen-v1", num_envs=4))["samples"] == 4800
+    for env_id, samples, minibatch in (("TAC-BlockTumble-v1", 2400, 80), ("TAC-DoorOpen-v1", 4800, 120)):
+        venv = DummyVecEnv([env_factory(env_id=env_id, method="tac_manual", split="train")])
+        model = train_ppo.make_model(train_ppo.Args(env_id=env_id, method="tac_manual", num_envs=1), venv)
+        assert (model.n_steps * model.n_envs, model.batch_size, model.n_epochs) == (samples, minibatch, 4)
+        venv.close()
+    out = train_ppo.main(small_args(tmp_path, rollout_envs=2, total_steps=240, eval_every=240))
+    update = json.loads((out / "config.json").read_text())["update"]
+    assert update == {"n_steps_per_env": 240, "samples": 240, "minibatch": 8, "epochs": 4, "gradient_steps": 120}
 
 
 def test_rollout_matches_the_papers_parallel_envs(tmp_path):
@@ -126,7 +149,8 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
         ship.main(ship.Args(kind="policy", run=tmp_path / "nothing"))
     summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results"))
     assert summary["TAC-ButtonPress-v1"]["ee_space"]["seeds"] == 1
-    assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"] == {"mean": last["success_rate_sampled"], "std": 0.0, "seeds": 1}
+    assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"] == {
+        "mean": last["success_rate_sampled"], "std": 0.0, "seeds": 1, "steps_to_0.8": 480 if last["success_rate_sampled"] >= 0.8 else None}
     assert "| TAC-ButtonPress-v1 | ee_space |" in (tmp_path / "results" / "table.md").read_text()
     # a run evaluated before --eval-sampled takes its sampled success from evaluate.py's JSON
     (out / "eval.json").write_text(json.dumps([{k: v for k, v in e.items() if k != "success_rate_sampled"}
@@ -172,7 +196,7 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
 def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
     cmd = [sys.executable, str(ROOT / "baselines" / "train_ppo.py"), "--env-id", "TAC-ButtonPress-v1", "--method", "ee_space",
            "--total-steps", "1440", "--num-envs", "1", "--run-dir", str(tmp_path), "--checkpoint-every", "240",
-           "--eval-every", "100000", "--eval-variations", "1"]
+           "--eval-every", "100000", "--eval-variations", "1", "--rollout-envs", "1"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     out = tmp_path / "TAC-ButtonPress-v1" / "ee_space" / "seed0"
     deadline = time.time() + 240
