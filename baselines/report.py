@@ -170,13 +170,17 @@ def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> 
     below its action space's random row is marked so."""
     random = random or {}
     key = f"steps_to_{threshold:g}"
-    lines = [f"| task | method | ours: success mean (std) | seeds | sampled actions: mean (std), seeds | steps to {threshold:g} (greedy / sampled) "
-             f"| env steps | paper |",
-             "|---|---|---|---|---|---|---|---|"]
+    header = [f"| task | method | ours: success mean (std) | seeds | sampled actions: mean (std), seeds | steps to {threshold:g} (greedy / sampled) "
+              f"| env steps | paper |",
+              "|---|---|---|---|---|---|---|---|"]
+    lines = ["PPO from scratch (rows without a suffix: train_ppo's defaults, the paper's update; `+minibatch4` / `+minibatch6`: "
+             "the earlier per-process update of 120 / 240 samples in minibatches of 4 / 6):", ""] + header
+    from_clone: list[str] = []
     for env_id in ENV_IDS:
         variants = sorted((m for m in summary.get(env_id, {}) if m not in METHODS and not m.startswith("random_")),
                           key=lambda m: (METHODS.index(parse_method_label(m)[0]), m))
         for method in list(METHODS) + variants:
+            rows = from_clone if parse_method_label(method).init else lines
             s = summary.get(env_id, {}).get(method)
             paper = PAPER[env_id].get(method)
             paper_s = f"{paper[0]} ({paper[1]})" if paper else "–"
@@ -187,9 +191,12 @@ def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> 
             if s and floor is not None and s["mean"] <= floor["mean"] and (sm is None or sm["mean"] <= floor["mean"]):
                 ours += " (not above random)"
             eff = f"{_steps(s[key])} / {_steps(sm[key]) if sm else '–'}" if s and key in s else "–"
-            lines.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {s['env_steps'] if s else '–'} | {paper_s} |")
+            rows.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {s['env_steps'] if s else '–'} | {paper_s} |")
         for method, r in random.get(env_id, {}).items():
             lines.append(f"| {env_id} | random_{method} | {r['mean']:.3f} | – | ({r['episodes']} episodes) | – | 0 | – |")
+    if from_clone:
+        lines += ["", "PPO started from a behaviour clone of the privileged scripted plan (`-init`; `-demos`: its demonstrations "
+                      "kept in every update), per-process update; steps are PPO steps after the clone:", ""] + header + from_clone
     return "\n".join(lines) + "\n"
 
 
