@@ -29,12 +29,14 @@ class Args:
     seeds: list[int] = field(default_factory=lambda: [0, 1, 2])
     total_steps: Optional[int] = None
     """policy steps per run, shared by every method of a task (default: train_ppo.DEFAULT_BUDGET)"""
-    num_envs: int = 2
+    num_envs: int = 1
+    """env processes per run (the update is the paper's whatever this is)"""
     run_dir: Path = Path("runs")
     keypoints: str = "descriptor"
     """keypoint provider of tac_keypoints / tac_keypoints_axes (descriptor or ground_truth)"""
-    eval_every: int = 5_000
-    checkpoint_every: int = 2_500
+    eval_every: Optional[int] = None
+    """default: the budget / 10"""
+    checkpoint_every: int = 10_000
 
 
 def main(args: Args) -> None:

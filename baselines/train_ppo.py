@@ -9,11 +9,22 @@ machine, one batched ManiSkill env of ``--num-envs`` GPU-simulated scenes
 (``training.make_batched_vec_env``; built and tested on the CPU simulator with one env, not yet
 run on a GPU); writes to ``<run-dir>/<env id>/<method>/seed<k>/``:
 
-- ``config.json`` (the arguments), ``state.json`` (progress, eval history, finished flag);
+The PPO update is the paper's whatever the number of env processes: n_steps x 20 samples
+(2400; door 4800) in minibatches of 80 (door 120), 4 epochs (``--rollout-envs``). Rewards are
+divided by a running estimate of the discounted return's std and observations standardised
+inside the policy (``--reward-norm``, ``--obs-norm``): with raw returns (std ~20, +100 for a
+success) the value loss's gradient was ~6x the policy's and SB3's global clip to
+``max_grad_norm`` 0.5 shrank every step ~8x (``diag/clip_scale`` in TensorBoard).
+
+- ``config.json`` (the arguments, the resolved budget and evaluation interval, and ``update``:
+  the effective samples, minibatch size and gradient steps of one PPO update),
+  ``state.json`` (progress, eval history, wall time by phase, finished flag);
 - ``checkpoints/latest.zip`` every ``--checkpoint-every`` policy steps (``--resume`` continues
   from it, losing at most one interval), ``final.zip`` at the end;
 - ``eval.json``: success on the held-out test variations every ``--eval-every`` policy steps;
-- TensorBoard logs under ``tb/`` (PPO losses, ``eval/success_rate`` vs env steps).
+- TensorBoard logs under ``tb/`` (PPO losses, ``train/approx_kl``, ``train/entropy_loss``,
+  ``rollout/success``, ``eval/success_rate`` vs env steps, and ``diag/``: the policy, value and
+  entropy gradient norms and the clip's scale, :mod:`tac_maniskill.ppo_diagnostics`).
 
 A run directory that holds a finished run is not overwritten without ``--resume`` or ``--force``.
 """
