@@ -270,3 +270,29 @@ def test_method_labels_file_ground_truth_runs_apart():
     assert train_ppo.run_path(train_ppo.Args(method="tac_keypoints", keypoints="ground_truth")).parts[-2] == "tac_keypoints-ground_truth"
     assert train_ppo.run_path(train_ppo.Args(method="tac_manual", init_from=Path("bc.zip"))).parts[-2] == "tac_manual-init"
     assert train_ppo.run_path(train_ppo.Args(method="tac_manual", tag="lr5e5")).parts[-2] == "tac_manual+lr5e5"
+
+
+def test_action_log_records_what_the_simulator_was_asked_and_replays(tmp_path):
+    """train_ppo --record-actions: the pd_ee_delta_pose actions the TAC wrapper sent, episode
+    by episode; bench_training's replay steps the bare task through exactly those."""
+    import bench_training
+    import numpy as np
+
+    from tac_maniskill.training import make_policy_env
+
+    path = tmp_path / "actions.npz"
+    env = make_policy_env("TAC-ButtonPress-v1", "tac_manual", split="train", action_log=str(path))
+    env.reset(seed=3)
+    for _ in range(4):
+        env.step(env.action_space.sample())
+    env.reset()
+    for _ in range(2):
+        env.step(env.action_space.sample())
+    env.close()
+    log = np.load(path)
+    assert log["actions"].shape == (12, 7) and log["episode_starts"].tolist() == [0, 8] and log["reset_seeds"].tolist() == [3, -1]
+    assert np.abs(log["actions"]).max() <= 1.0
+    seconds, policy_steps = bench_training.replay("TAC-ButtonPress-v1", "tac_manual", path)
+    assert policy_steps == 6 and seconds > 0
+    with pytest.raises(ValueError, match="--record-actions needs one CPU env process"):
+        train_ppo.main(small_args(tmp_path, record_actions=path, num_envs=2))

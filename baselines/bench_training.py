@@ -1,0 +1,135 @@
+"""Training throughput of train_ppo end to end next to the simulator's floor, per task and method.
+
+    python baselines/bench_training.py --out results/bench_training.json
+
+For each task and method, in one process:
+
+1. ``train_ppo`` from scratch for ``--updates`` PPO updates (the default update: 2400 samples,
+   door 4800) on one CPU env process, with one held-out evaluation (15 variations, greedy and
+   sampled) at the end, recording the ``pd_ee_delta_pose`` actions sent to the simulator
+   (``train_ppo --record-actions``). The run's ``state.json`` gives the wall time by phase:
+   rollouts (env steps, policy forward passes, the TAC wrapper), updates, the evaluation,
+   checkpoints.
+2. ``replay``: the bare task (same kwargs, same resets and reconfigurations) steps exactly
+   those actions: the physics and IK the run asked for, with no policy, wrapper or learner —
+   the floor on this machine.
+
+Reported per task and method (JSON ``{env_id: {method: {...}}}``):
+``policy_steps_per_s`` — end to end for a run of the task's default budget and evaluation
+schedule (``train_ppo.DEFAULT_BUDGET``, an evaluation every budget / 10 steps), from the measured
+training rate (rollouts + updates + checkpoints) and the measured cost of one evaluation;
+``replay_steps_per_s``; ``ratio`` = the first / the second (goal >= 0.6); ``eval_share`` — the
+evaluations' share of that run's wall time (goal <= 0.10); and the measured parts
+(``measured``). An evaluation of an untrained policy runs every episode to its time limit, so
+``eval_share`` is the share early in a run; a policy that succeeds ends episodes sooner.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import tyro
+
+import train_ppo
+from tac_maniskill.training import (
+    ENV_IDS,
+    HOLD_STEPS,
+    METHODS,
+    PAPER_PPO,
+    PAPER_ROLLOUT_ENVS,
+    TRAIN_RECONFIGURE_EVERY,
+    _task_kwargs,
+    check_env_id,
+    check_method,
+)
+
+
+@dataclass
+class Args:
+    out: Path = Path("results/bench_training.json")
+    env_ids: list[str] = field(default_factory=lambda: list(ENV_IDS))
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    updates: int = 1
+    """PPO updates per measurement (each n_steps x 20 policy steps)"""
+    seed: int = 0
+
+
+def replay(env_id: str, method: str, log_path: Path) -> tuple[float, int]:
+    """Seconds to step the bare task through the recorded actions, and the policy steps they make."""
+    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+    log = np.load(log_path)
+    actions, starts, seeds = log["actions"], list(log["episode_starts"]) + [len(log["actions"])], log["reset_seeds"]
+    kwargs = _task_kwargs(env_id, method, "train", None, HOLD_STEPS, None, None, "dense")
+    env = CPUGymWrapper(gym.make(env_id, reconfiguration_freq=TRAIN_RECONFIGURE_EVERY, **kwargs))
+    t = time.perf_counter()
+    for k, seed in enumerate(seeds):
+        env.reset(seed=None if seed < 0 else int(seed))
+        for a in actions[starts[k]:starts[k + 1]]:
+            env.step(a)
+    elapsed = time.perf_counter() - t
+    env.close()
+    return elapsed, len(actions) // HOLD_STEPS
+
+
+def bench_one(env_id: str, method: str, updates: int, seed: int, work: Path) -> dict:
+    steps = PAPER_PPO[env_id].n_steps * PAPER_ROLLOUT_ENVS * updates
+    log_path = work / f"{env_id}_{method}.npz"
+    args = train_ppo.Args(env_id=env_id, method=method, seed=seed, total_steps=steps, num_envs=1, run_dir=work, eval_every=steps,
+                          checkpoint_every=steps, record_actions=log_path, force=True)
+    t = time.perf_counter()
+    out = train_ppo.main(args)
+    wall = time.perf_counter() - t
+    state = json.loads((out / "state.json").read_text())
+    timing = state["timing"]
+    replay_s, replay_steps = replay(env_id, method, log_path)
+    train_s = timing["rollout_s"] + timing["update_s"] + timing["checkpoint_s"]
+    budget = train_ppo.DEFAULT_BUDGET[env_id]
+    n_evals = train_ppo.DEFAULT_EVALS_PER_RUN
+    run_s = budget * train_s / steps + n_evals * timing["eval_s"]
+    replay_rate = replay_steps / replay_s
+    e2e = budget / run_s
+    return {
+        "policy_steps_per_s": round(e2e, 1),
+        "replay_steps_per_s": round(replay_rate, 1),
+        "ratio": round(e2e / replay_rate, 3),
+        "eval_share": round(n_evals * timing["eval_s"] / run_s, 3),
+        "measured": {
+            "policy_steps": steps, "wall_s": round(wall, 1), "rollout_s": round(timing["rollout_s"], 1),
+            "update_s": round(timing["update_s"], 1), "checkpoint_s": round(timing["checkpoint_s"], 2),
+            "eval_s": round(timing["eval_s"], 1), "eval_episodes": 2 * 15,
+            "training_steps_per_s": round(steps / train_s, 1), "replay_s": round(replay_s, 1), "replay_policy_steps": replay_steps,
+            "rollout_share_of_training": round(timing["rollout_s"] / train_s, 3),
+        },
+    }
+
+
+def main(args: Args) -> dict:
+    for env_id in args.env_ids:
+        check_env_id(env_id)
+    for method in args.methods:
+        check_method(method)
+    if args.updates < 1:
+        raise ValueError(f"updates={args.updates} must be >= 1")
+    results: dict = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip()}
+    with tempfile.TemporaryDirectory() as tmp:
+        for env_id in args.env_ids:
+            for method in args.methods:
+                res = bench_one(env_id, method, args.updates, args.seed, Path(tmp))
+                results.setdefault(env_id, {})[method] = res
+                print(f"{env_id} {method}: {res['policy_steps_per_s']} policy steps/s end to end, replay {res['replay_steps_per_s']}/s, "
+                      f"ratio {res['ratio']}, eval share {res['eval_share']}", flush=True)
+                args.out.parent.mkdir(parents=True, exist_ok=True)
+                args.out.write_text(json.dumps(results, indent=2) + "\n")
+    return results
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
