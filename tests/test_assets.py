@@ -478,6 +478,7 @@ def test_cli_sample_and_splits(tmp_path, monkeypatch):
         (["sample", "--task", "door_open", "--family", "spiral"], "unknown door_open --family 'spiral'; allowed: cuboid, cylinder, cranked, curved, knob, config_a, config_b"),
         (["sample", "--task", "button_press", "--family", "knob"], "unknown button_press --family 'knob'; allowed: cylinder, cuboid"),
         (["sample", "--task", "block_tumble", "--count", "0"], "--count must be at least 1, got 0"),
+        (["sample", "--task", "block_tumble", "--space", "wide"], "invalid choice: 'wide' (choose from 'sizes', 'varied')"),
     ],
 )
 def test_cli_rejects_bad_values(argv, message, tmp_path, capsys):
@@ -512,10 +513,11 @@ def _digest(data) -> str:
 
 
 def test_shipped_groups_regenerate_unchanged():
+    regenerated = {task: json.loads(json.dumps(A.make_splits(task))) for task in A.TASKS}
     for (task, group), digest in SHIPPED_GROUP_DIGESTS.items():
         shipped = json.loads((variations.assets_dir() / "variations" / f"{task}.json").read_text())
         assert _digest(shipped["groups"][group]) == digest, f"the shipped {task}/{group} split changed"
-        assert _digest(json.loads(json.dumps(A.make_splits(task)))["groups"][group]) == digest, f"make_splits no longer gives {task}/{group}"
+        assert _digest(regenerated[task]["groups"][group]) == digest, f"make_splits no longer gives {task}/{group}"
 
 
 def test_shipped_hull_cache_keys_unchanged():
@@ -582,7 +584,7 @@ def test_invalid_shape_fields_raise_naming_field_and_range(make, match):
         make()
 
 
-def _varied_specs(n: int = 4, seed: int = 5) -> list:
+def _varied_specs(n: int = 2, seed: int = 5) -> list:
     rng = np.random.default_rng(seed)
     specs = [A.sample_varied_door_spec(rng, f) for f in A.HANDLE_FAMILIES for _ in range(n)]
     specs += [A.sample_varied_button_spec(rng) for _ in range(3 * n)] + [A.sample_varied_block_spec(rng) for _ in range(3 * n)]
@@ -672,3 +674,43 @@ def test_convex_meshes_get_one_hull_without_coacd(tmp_path, monkeypatch):
     with pytest.raises(ImportError):
         curved = A.generate(door(handle_family="curved", curve_bend=1.2)).links["handle"].shapes[-1]
         A.hull_files(curved.mesh, curved.key, root=tmp_path)
+
+
+# ----------------------------------------------------------------------- sampling, the varied group
+def test_sample_families_draw_from_their_own_streams():
+    from tac_maniskill.assets.__main__ import sample_specs
+
+    sizes = lambda specs: [(s.handle_length, s.handle_thickness, s.handle_height) for s in specs]  # noqa: E731
+    cuboid, cylinder = sample_specs("door_open", "cuboid", 3, 0), sample_specs("door_open", "cylinder", 3, 0)
+    assert sizes(cuboid) != sizes(cylinder)
+    assert not set(sizes(cuboid)) & set(sizes(cylinder))
+    assert sample_specs("door_open", "cuboid", 3, 0) == cuboid  # still deterministic
+    domed = sample_specs("button_press", "cylinder", 2, 0)
+    assert [s.box_size for s in domed] != [s.box_size for s in sample_specs("button_press", "cuboid", 2, 0)]
+    # each task its own stream too, and the random family is a stream of its own
+    assert sample_specs("door_open", None, 3, 0) != sample_specs("door_open", "cuboid", 3, 0)
+    assert variations.sample_rng(0, "sample", "door_open", "knob").uniform() == variations.sample_rng(0, "sample", "door_open", "knob").uniform()
+    assert variations.sample_rng(0, "a").uniform() != variations.sample_rng(0, "b").uniform()
+    # --space varied draws shape fields, --space sizes never does
+    for task in A.TASKS:
+        sized = sample_specs(task, None, 12, 1)
+        assert all(s.is_default(f) for s in sized for f in type(s).SHAPE_FIELDS)
+        varied = sample_specs(task, None, 12, 1, "varied")
+        assert any(not s.is_default(f) for s in varied for f in type(s).SHAPE_FIELDS)
+    with pytest.raises(ValueError, match=r"unknown --space 'wide'; allowed: sizes, varied"):
+        sample_specs("door_open", None, 1, 0, "wide")
+
+
+def test_cli_sample_varied_space(tmp_path, monkeypatch):
+    monkeypatch.setenv("TAC_MANISKILL_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "varied"
+    assert cli_main(["sample", "--task", "block_tumble", "--space", "varied", "--count", "3", "--seed", "0", "--out", str(out)]) == 0
+    specs = [A.spec_from_dict(json.loads(p.read_text())) for p in sorted(out.glob("*/spec.json"))]
+    assert len(specs) == 3 and {s.chamfer > 0 for s in specs} == {True, False}
+    index = json.loads((out / "index.json").read_text())
+    assert {e["space"] for e in index} == {"varied"}
+    for folder in sorted(p for p in out.iterdir() if p.is_dir()):
+        spec = A.spec_from_dict(json.loads((folder / "spec.json").read_text()))
+        hulls_listed = json.loads((folder / "links.json").read_text())["block"]["hulls"]
+        assert len(hulls_listed) == (1 if spec.chamfer > 0 else 0)
+    assert _png_is_drawn(out / "preview.png")

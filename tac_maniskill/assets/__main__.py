@@ -1,11 +1,13 @@
 """Command line tools for the generated objects.
 
     python -m tac_maniskill.assets generate --task door_open [--split test] [--group complex] [--count 2] [--out DIR]
-    python -m tac_maniskill.assets sample --task door_open [--family curved] [--count 8] [--seed 0] [--out DIR]
+    python -m tac_maniskill.assets sample --task door_open [--family curved] [--space varied] [--count 8] [--seed 0] [--out DIR]
     python -m tac_maniskill.assets splits [--out DIR]
 
 ``generate`` exports shipped variations (default: every group of the test split), ``sample``
-freshly sampled specs. Both write one folder per object, ``DIR/<i>_<spec hash>/``, holding
+freshly sampled specs (``--space sizes``: the sizes the default splits vary; ``--space
+varied``: also the shape fields, as the ``varied`` groups; each task and family draws from its
+own stream of the seed, so two families at one seed differ). Both write one folder per object, ``DIR/<i>_<spec hash>/``, holding
 
 - ``spec.json``: the spec (``spec_from_dict`` reads it back);
 - ``mesh_<link>.obj``: each link's visual mesh in its link frame (m);
@@ -131,34 +133,66 @@ def cmd_generate(args: argparse.Namespace) -> list[Path]:
     return export(entries, out, preview=not args.no_preview, desc=f"{args.task} {args.split}")
 
 
-def sample_specs(task: str, family: str | None, count: int, seed: int) -> list[A.Spec]:
-    """``count`` specs sampled from the documented ranges with ``np.random.default_rng(seed)``;
+#: What ``sample --space`` chooses between: the size-only samplers or the shape-field ones.
+SAMPLE_SPACES = ("sizes", "varied")
+
+
+def sample_specs(task: str, family: str | None, count: int, seed: int, space: str = "sizes") -> list[A.Spec]:
+    """``count`` specs sampled from the documented ranges of ``space`` (``SAMPLE_SPACES``) with
+    the generator ``variations.sample_rng(seed, "sample", task, family or "any")``: each task
+    and family has its own stream, so two families at the same seed get different sizes.
     ``family`` fixes the door handle family or the button shape (None: drawn at random)."""
     _check_choice("task", task, V.TASKS)
+    _check_choice("--space", space, SAMPLE_SPACES)
     if family is not None:
         _check_choice(f"{task} --family", family, TASK_FAMILIES[task])
-    rng = np.random.default_rng(seed)
+    rng = V.sample_rng(seed, "sample", task, family or "any")
+    varied = space == "varied"
     specs = []
     for _ in range(count):
         if task == "door_open":
-            specs.append(A.sample_door_spec(rng, family or str(rng.choice(A.HANDLE_FAMILIES))))
+            sample = A.sample_varied_door_spec if varied else A.sample_door_spec
+            specs.append(sample(rng, family or str(rng.choice(A.HANDLE_FAMILIES))))
         elif task == "button_press":
-            spec = A.sample_button_spec(rng)
+            spec = (A.sample_varied_button_spec if varied else A.sample_button_spec)(rng)
             specs.append(dataclasses.replace(spec, button_shape=family) if family else spec)
         else:
-            specs.append(A.sample_block_spec(rng))
+            specs.append((A.sample_varied_block_spec if varied else A.sample_block_spec)(rng))
     return specs
+
+
+def shape_label(spec: A.Spec) -> str:
+    """A short description of a spec's non-default shape fields, for contact-sheet titles."""
+    parts = []
+    for name in type(spec).SHAPE_FIELDS:
+        if not spec.is_default(name):
+            value = getattr(spec, name)
+            parts.append(f"{name}={value:.3g}" if isinstance(value, float) else f"{name}={value}")
+    return " ".join(parts)
 
 
 def cmd_sample(args: argparse.Namespace) -> list[Path]:
     _check_count(args.count)
-    specs = sample_specs(args.task, args.family, args.count, args.seed)
+    specs = sample_specs(args.task, args.family, args.count, args.seed, args.space)
     entries = [
-        (spec, f"seed {args.seed} #{i} {_family(spec)}", {"task": args.task, "seed": args.seed, "index": i})
+        (spec, _wrap(f"seed {args.seed} #{i} {_family(spec)} {shape_label(spec)}"), {"task": args.task, "seed": args.seed, "space": args.space, "index": i})
         for i, spec in enumerate(specs)
     ]
-    out = args.out or Path("demo_output/assets") / f"{args.task}_sample_{args.seed}"
+    suffix = "" if args.space == "sizes" else f"_{args.space}"
+    out = args.out or Path("demo_output/assets") / f"{args.task}_sample{suffix}_{args.seed}"
     return export(entries, out, preview=not args.no_preview, desc=f"{args.task} sample")
+
+
+def _wrap(title: str, width: int = 44) -> str:
+    """Break a contact-sheet title into lines of at most about ``width`` characters."""
+    lines, line = [], ""
+    for word in title.split():
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}" if line else word
+    return "\n".join(lines + [line])
 
 
 def cmd_splits(args: argparse.Namespace) -> list[Path]:
@@ -193,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--family", default=None, help=f"handle family or button shape (default: drawn at random); {families}")
     s.add_argument("--count", type=int, default=8)
     s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--space", default="sizes", choices=SAMPLE_SPACES, help="sizes only, or the shape fields too (as the varied groups)")
     s.set_defaults(func=cmd_sample, parser=s)
 
     p = sub.add_parser("splits", help="regenerate the train / test variation files")

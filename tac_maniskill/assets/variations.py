@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import zlib
 from functools import lru_cache
 from pathlib import Path
 
@@ -41,6 +42,12 @@ def assets_dir() -> Path:
     """The data folder shipped with the repository (override with ``$TAC_MANISKILL_ASSETS``)."""
     env = os.environ.get("TAC_MANISKILL_ASSETS")
     return Path(env) if env else Path(__file__).resolve().parents[2] / "assets"
+
+
+def sample_rng(seed: int, *names: str) -> np.random.Generator:
+    """A generator for ``seed`` with its own stream for each tuple of ``names`` (e.g. a task and
+    a handle family): stable across runs and processes (CRC-32 of each name)."""
+    return np.random.default_rng([seed, *(zlib.crc32(name.encode()) for name in names)])
 
 
 def _check_choice(name: str, value, allowed) -> None:
