@@ -701,6 +701,35 @@ def test_sample_families_draw_from_their_own_streams():
         sample_specs("door_open", None, 1, 0, "wide")
 
 
+def test_varied_groups_span_the_shape_space():
+    doors = A.load_variations("door_open", "train", "varied") + A.load_variations("door_open", "test", "varied")
+    assert {s.handle_family for s in doors} == set(A.specs.VARIED_HANDLE_FAMILIES)
+    assert {s.section() for s in doors} == {"round", "rectangular", "rounded_rectangle", "paddle"}
+    assert {s.handle_backing for s in doors} == set(A.HANDLE_BACKINGS)
+    assert {s.knob_smooth_visual for s in doors if s.handle_family == "knob"} == {True}
+    assert any(s.crank_position < 1.0 for s in doors) and any(s.crank_position == 1.0 for s in doors if s.handle_family == "cranked")
+    test_doors = A.load_variations("door_open", "test", "varied")
+    assert len({s.handle_family for s in test_doors}) >= 5
+    for field, family in (("curve_bend", "curved"), ("crank_drop", "cranked"), ("knob_radius_ratio", "knob"), ("paddle_height", "config_a"), ("section_aspect", None)):
+        values = [getattr(s, field) for s in doors if family in (None, s.handle_family)]
+        assert len(set(values)) > 5, field
+    buttons = A.load_variations("button_press", "train", "varied")
+    assert {s.cap_shape for s in buttons} == set(A.CAP_SHAPES)
+    assert np.ptp([s.travel for s in buttons]) > 0.005 and np.ptp([s.spring_stiffness for s in buttons]) > 300
+    blocks = A.load_variations("block_tumble", "train", "varied")
+    assert 0.3 < np.mean([s.chamfer > 0 for s in blocks]) < 0.7
+    ratios = [s.size[2] / s.size[0] for s in blocks]
+    assert min(ratios) < 0.9 and max(ratios) > 1.8  # flatter and taller than the default group's blocks
+    assert all(s.size[2] >= s.size[0] - 0.02 - 1e-9 for s in blocks)
+
+
+def test_varied_group_has_its_own_stream(monkeypatch):
+    full = A.make_splits("door_open")["groups"]["varied"]
+    monkeypatch.setitem(variations.TASK_GROUPS, "door_open", ("varied",))
+    assert A.make_splits("door_open")["groups"] == {"varied": full}
+    assert A.make_splits("door_open", seed=1)["groups"]["varied"] != full
+
+
 def test_cli_sample_varied_space(tmp_path, monkeypatch):
     monkeypatch.setenv("TAC_MANISKILL_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "varied"

@@ -303,3 +303,25 @@ def test_record_episode_writes_video(tmp_path):
     env.close()
     videos = list(tmp_path.glob("*.mp4"))
     assert videos and videos[0].stat().st_size > 1000
+
+
+def test_varied_button_spring_and_travel_and_chamfered_block_mass_come_from_the_spec():
+    from tac_maniskill import assets as A
+    from tac_maniskill.assets.specs import BlockSpec
+
+    buttons = A.load_variations("button_press", "test", "varied")
+    k = next(i for i, s in enumerate(buttons) if s.cap_shape == "domed" and s.spring_stiffness != 300.0 and s.travel != 0.012)
+    env = make("TAC-ButtonPress-v1", variation_group="varied", split="test", variation=k)
+    env.reset(seed=0)
+    u = env.unwrapped
+    assert u.button_box.active_joints[0]._objs[0].stiffness == pytest.approx(buttons[k].spring_stiffness, rel=1e-6)
+    assert u.travel[0].item() == pytest.approx(buttons[k].travel)
+    env.close()
+    blocks = A.load_variations("block_tumble", "test", "varied")
+    k = next(i for i, s in enumerate(blocks) if s.chamfer > 0)
+    env = make("TAC-BlockTumble-v1", variation_group="varied", split="test", variation=k)
+    env.reset(seed=0)
+    body = env.unwrapped.block._bodies[0]
+    assert body.mass == pytest.approx(BlockSpec.MASS, rel=1e-5)  # density from the chamfered volume
+    assert [type(s).__name__ for s in body.collision_shapes] == ["PhysxCollisionShapeConvexMesh"]
+    env.close()

@@ -5,10 +5,17 @@ File format::
     {"task": "door_open", "seed": 0,
      "groups": {"simple": {"train": [<spec dict>, ...], "test": [<spec dict>, ...]}, ...}}
 
-Button press and block tumble have one group, ``default``. The door has the groups
-``simple`` (cuboid and cylinder handles: what the policies train on), ``complex`` (cranked,
-curved, knob: never used in training), ``config_a`` and ``config_b``. Each group's test split
-holds ``TEST_SIZE`` variations, disjoint from its train split (checked on load).
+Button press and block tumble have the groups ``default`` (sizes only) and ``varied``. The
+door has the groups ``simple`` (cuboid and cylinder handles: what the policies train on),
+``complex`` (cranked, curved, knob: never used in training), ``config_a``, ``config_b`` and
+``varied``. A ``varied`` group draws the shape fields too (``specs.sample_varied_*``: lever
+sections, bends, cranks, knobs, paddles and backings; button caps, travel and springs; block
+aspects and chamfers). Each group's test split holds ``TEST_SIZE`` variations, disjoint from
+its train split (checked on load).
+
+The groups that existed first share one generator per task, drawn in the order of
+``TASK_GROUPS`` (as the shipped files were made); every group in ``OWN_STREAM_GROUPS`` has its
+own (``sample_rng(seed, task, group)``), so adding one leaves the others unchanged.
 ``make_splits`` regenerates the files deterministically (``python -m tac_maniskill.assets splits``).
 """
 
@@ -33,8 +40,11 @@ DOOR_GROUPS = {
     "complex": S.COMPLEX_HANDLE_FAMILIES,
     "config_a": ("config_a",),
     "config_b": ("config_b",),
+    "varied": S.VARIED_HANDLE_FAMILIES,
 }
-TASK_GROUPS = {"button_press": ("default",), "block_tumble": ("default",), "door_open": tuple(DOOR_GROUPS)}
+TASK_GROUPS = {"button_press": ("default", "varied"), "block_tumble": ("default", "varied"), "door_open": tuple(DOOR_GROUPS)}
+#: Groups drawn from a generator of their own (see the module docstring).
+OWN_STREAM_GROUPS = ("varied",)
 SPLIT_SEED = 20210530
 
 
@@ -56,20 +66,23 @@ def _check_choice(name: str, value, allowed) -> None:
 
 
 def _sampler(task: str, group: str):
+    varied = group == "varied"
     if task == "button_press":
-        return lambda rng: S.sample_button_spec(rng)
+        return S.sample_varied_button_spec if varied else S.sample_button_spec
     if task == "block_tumble":
-        return lambda rng: S.sample_block_spec(rng)
+        return S.sample_varied_block_spec if varied else S.sample_block_spec
     families = DOOR_GROUPS[group]
-    return lambda rng: S.sample_door_spec(rng, str(rng.choice(families)))
+    sample_door = S.sample_varied_door_spec if varied else S.sample_door_spec
+    return lambda rng: sample_door(rng, str(rng.choice(families)))
 
 
 def make_splits(task: str, seed: int = SPLIT_SEED, train_size: int = TRAIN_SIZE, test_size: int = TEST_SIZE) -> dict:
     """Sample disjoint train and test splits for every group of a task."""
     _check_choice("task", task, TASKS)
-    rng = np.random.default_rng([seed, TASKS.index(task)])
+    shared = np.random.default_rng([seed, TASKS.index(task)])
     groups = {}
     for group in TASK_GROUPS[task]:
+        rng = sample_rng(seed, task, group) if group in OWN_STREAM_GROUPS else shared
         sample = _sampler(task, group)
         seen, out = set(), {"train": [], "test": []}
         for split, size in (("test", test_size), ("train", train_size)):

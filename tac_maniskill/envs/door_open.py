@@ -65,7 +65,8 @@ class DoorOpenEnv(TACBaseEnv):
 
     def __init__(self, *args, handle_family: str = "simple", **kwargs):
         """``handle_family``: the variation group, "simple" (cuboid and cylinder handles, the
-        default), "complex" (cranked, curved, knob), "config_a" or "config_b". None is refused:
+        default), "complex" (cranked, curved, knob), "config_a", "config_b" or "varied" (every
+        family but config_b, with drawn sections, bends, cranks, knobs, paddles and backings). None is refused:
         variations are drawn within one family, never across them (leave the argument out for
         the default)."""
         if handle_family is None:
