@@ -55,6 +55,8 @@ from tac_maniskill.training import (
     method_label,
     ppo_update_sizes,
     prepare_run_dir,
+    read_run_state,
+    rebuild_run_state,
     write_json,
 )
 from tac_maniskill.obs_norm import RunningObsNorm, obs_normalizers
@@ -424,7 +426,7 @@ def _train(args: Args) -> Path:
     sizes = update_sizes(args)
     ckpt = out / "checkpoints" / "latest.zip"
     if args.resume and ckpt.exists():
-        state = json.loads(state_path.read_text())
+        state = read_run_state(out) if state_path.exists() else rebuild_run_state(out)
         if state.get("finished"):
             print(f"{out} is already finished ({state['timesteps']} steps)")
             return out
