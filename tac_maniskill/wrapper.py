@@ -253,6 +253,11 @@ class TACWrapper(gym.Wrapper):
             if controllers not in SET_KINDS:
                 raise ValueError(f"unknown controller set {controllers!r}; allowed {list(SET_KINDS)}, a ControllerSet or a list of names")
             return controller_set(controllers, self.task, num_kp if controllers == "keypoints+axes" else None)
+        if not isinstance(controllers, (list, tuple)):
+            raise ValueError(
+                f"controllers={controllers!r}: allowed {', '.join(map(repr, SET_KINDS))}, a ControllerSet or a list of "
+                "controller names (from the task's sets) and/or ControllerSpecs"
+            )
         items = list(controllers)
         if not items:
             raise ValueError("controllers: an empty list; give at least one controller")

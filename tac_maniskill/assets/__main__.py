@@ -33,6 +33,7 @@ import numpy as np
 
 from tac_maniskill import assets as A
 from tac_maniskill.assets import variations as V
+from tac_maniskill.assets.hulls import CacheNotWritable
 
 #: What ``sample --family`` chooses between, per task.
 TASK_FAMILIES: dict[str, tuple[str, ...]] = {
@@ -97,6 +98,8 @@ def export(entries: list[tuple[A.Spec, str, dict]], out: Path, preview: bool = T
     ``index.json`` and (unless ``preview`` is off) ``preview.png``. Returns the object folders."""
     from tqdm import tqdm
 
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out} is an existing file, not a folder; give a new or existing folder")
     out.mkdir(parents=True, exist_ok=True)
     folders, pairs, index = [], [], []
     for i, (spec, _, record) in enumerate(tqdm(entries, desc=desc, unit="object")):
@@ -173,6 +176,8 @@ def shape_label(spec: A.Spec) -> str:
 
 def cmd_sample(args: argparse.Namespace) -> list[Path]:
     _check_count(args.count)
+    if args.seed < 0:
+        raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
     specs = sample_specs(args.task, args.family, args.count, args.seed, args.space)
     entries = [
         (spec, _wrap(f"seed {args.seed} #{i} {_family(spec)} {shape_label(spec)}"), {"task": args.task, "seed": args.seed, "space": args.space, "index": i})
@@ -241,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         args.func(args)
-    except ValueError as e:  # bad values (UsageError) and invalid variation files
+    except (ValueError, CacheNotWritable) as e:  # bad values (UsageError), invalid variation files, an unwritable hull cache
         args.parser.error(str(e))
     return 0
 

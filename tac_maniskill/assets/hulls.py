@@ -22,6 +22,10 @@ MANIFEST = "manifest.json"
 COACD_THRESHOLD = 0.05  #: coacd concavity threshold; lower = more, tighter hulls
 
 
+class CacheNotWritable(OSError):
+    """The hull cache folder cannot be created or written; the message names it and the variable."""
+
+
 def cache_root() -> Path:
     return Path(os.environ.get("TAC_MANISKILL_CACHE", Path.home() / ".cache" / "tac_maniskill"))
 
@@ -83,8 +87,14 @@ def hull_files(mesh: trimesh.Trimesh, key: str, root: Path | None = None) -> tup
         return entry / "visual.obj", hulls
     if entry.exists():
         shutil.rmtree(entry)
-    entry.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(dir=entry.parent, prefix=f".{key}-"))
+    try:
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(dir=entry.parent, prefix=f".{key}-"))
+    except OSError as e:
+        raise CacheNotWritable(
+            f"the hull cache {root} cannot be written ({e.strerror or e}: {e.filename or entry.parent}); "
+            "set TAC_MANISKILL_CACHE to a writable folder (default ~/.cache/tac_maniskill)"
+        ) from None
     try:
         files = {}
         mesh.export(tmp / "visual.obj")

@@ -170,8 +170,8 @@ class ButtonSpec(_Spec):
     spring_stiffness: float = 300.0  #: return spring, N/m
 
     kind: ClassVar[str] = "button"
+    # box_size has a range per axis (x, y [0.08, 0.22], z [0.05, 0.15]): checked in _check
     RANGES: ClassVar[dict[str, tuple[float, float]]] = {
-        "box_size": (0.05, 0.22),
         "button_radius": (0.015, 0.035),
         "button_height": (0.015, 0.03),
         "button_offset": (-0.07, 0.07),
