@@ -2,8 +2,9 @@
 
     python baselines/bench_keypoints.py --out results/keypoints/bench.json
 
-For every task (and the door's "complex" and "config_a" handle families) and each of its 15
-test variations, ``--seeds`` resets (random object poses); per image the provider
+For every task (and the door's "complex" and "config_a" handle families; ``--groups`` also
+takes "config_b" and each task's "varied" shape group, e.g. ``TAC-DoorOpen-v1/varied``) and
+each of its 15 test variations, ``--seeds`` resets (random object poses); per image the provider
 (``DescriptorKeypoints``, the shipped checkpoint and reference) finds the keypoints in the
 task's policy camera, and each is compared with the generator's semantic point (3D error, cm).
 Per env id it prints and writes ``within_1cm``, ``within_2cm``, ``within_5cm`` (fractions of
@@ -48,6 +49,9 @@ GROUPS = {
     "TAC-DoorOpen-v1/complex": ("door", {"handle_family": "complex"}),
     "TAC-DoorOpen-v1/config_a": ("door", {"handle_family": "config_a"}),
     "TAC-DoorOpen-v1/config_b": ("door", {"handle_family": "config_b"}),
+    "TAC-ButtonPress-v1/varied": ("button", {"variation_group": "varied"}),
+    "TAC-BlockTumble-v1/varied": ("block", {"variation_group": "varied"}),
+    "TAC-DoorOpen-v1/varied": ("door", {"handle_family": "varied"}),
 }
 DEFAULT_GROUPS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1", "TAC-DoorOpen-v1/complex", "TAC-DoorOpen-v1/config_a")
 

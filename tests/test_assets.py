@@ -479,6 +479,8 @@ def test_cli_sample_and_splits(tmp_path, monkeypatch):
         (["sample", "--task", "button_press", "--family", "knob"], "unknown button_press --family 'knob'; allowed: cylinder, cuboid"),
         (["sample", "--task", "block_tumble", "--count", "0"], "--count must be at least 1, got 0"),
         (["sample", "--task", "block_tumble", "--space", "wide"], "invalid choice: 'wide' (choose from 'sizes', 'varied')"),
+        (["sample", "--task", "block_tumble", "--preview-links", "handle"], "unknown block_tumble --preview-links link 'handle'; allowed: block"),
+        (["generate", "--task", "door_open", "--preview-links", "knob"], "unknown door_open --preview-links link 'knob'; allowed: frame, door, handle"),
     ],
 )
 def test_cli_rejects_bad_values(argv, message, tmp_path, capsys):
@@ -738,6 +740,10 @@ def test_cli_sample_varied_space(tmp_path, monkeypatch):
     assert len(specs) == 3 and {s.chamfer > 0 for s in specs} == {True, False}
     index = json.loads((out / "index.json").read_text())
     assert {e["space"] for e in index} == {"varied"}
+    # a handle-only contact sheet of varied knobs
+    knobs = tmp_path / "knobs"
+    assert cli_main(["sample", "--task", "door_open", "--family", "knob", "--space", "varied", "--count", "2", "--out", str(knobs), "--preview-links", "handle"]) == 0
+    assert _png_is_drawn(knobs / "preview.png")
     for folder in sorted(p for p in out.iterdir() if p.is_dir()):
         spec = A.spec_from_dict(json.loads((folder / "spec.json").read_text()))
         hulls_listed = json.loads((folder / "links.json").read_text())["block"]["hulls"]

@@ -43,6 +43,14 @@ TASK_FAMILIES: dict[str, tuple[str, ...]] = {
 }
 
 
+#: The links of each task's objects (what ``--preview-links`` chooses from).
+TASK_LINKS: dict[str, tuple[str, ...]] = {
+    "button_press": ("box", "button"),
+    "block_tumble": ("block",),
+    "door_open": ("frame", "door", "handle"),
+}
+
+
 class UsageError(ValueError):
     """A bad command line value; the message names it and the allowed values."""
 
@@ -55,6 +63,11 @@ def _check_choice(what: str, value, allowed) -> None:
 def _check_count(count: int | None) -> None:
     if count is not None and count < 1:
         raise UsageError(f"--count must be at least 1, got {count}")
+
+
+def _check_preview_links(task: str, links: list[str] | None) -> None:
+    for link in links or ():
+        _check_choice(f"{task} --preview-links link", link, TASK_LINKS[task])
 
 
 def _family(spec: A.Spec) -> str:
@@ -93,9 +106,11 @@ def write_object(folder: Path, spec: A.Spec, hull_root: Path | None = None) -> A
     return geometry
 
 
-def export(entries: list[tuple[A.Spec, str, dict]], out: Path, preview: bool = True, desc: str = "objects") -> list[Path]:
+def export(entries: list[tuple[A.Spec, str, dict]], out: Path, preview: bool = True, desc: str = "objects",
+           preview_links: tuple[str, ...] | None = None) -> list[Path]:
     """Write every (spec, title, index record) into ``out`` with a progress bar, then
-    ``index.json`` and (unless ``preview`` is off) ``preview.png``. Returns the object folders."""
+    ``index.json`` and (unless ``preview`` is off) ``preview.png``, drawing only
+    ``preview_links`` when given. Returns the object folders."""
     from tqdm import tqdm
 
     if out.exists() and not out.is_dir():
@@ -112,7 +127,8 @@ def export(entries: list[tuple[A.Spec, str, dict]], out: Path, preview: bool = T
     if preview:
         from tac_maniskill.assets.preview import render_preview
 
-        message += f" (contact sheet {render_preview(pairs, [title for _, title, _ in entries], out / 'preview.png')})"
+        sheet = render_preview(pairs, [title for _, title, _ in entries], out / "preview.png", links=preview_links)
+        message += f" (contact sheet {sheet})"
     print(message)
     return folders
 
@@ -123,6 +139,7 @@ def cmd_generate(args: argparse.Namespace) -> list[Path]:
         _check_choice(f"{args.task} --group", args.group, groups)
         groups = (args.group,)
     _check_count(args.count)
+    _check_preview_links(args.task, args.preview_links)
     several_groups = len(V.TASK_GROUPS[args.task]) > 1
     entries = []
     for group in groups:
@@ -130,10 +147,10 @@ def cmd_generate(args: argparse.Namespace) -> list[Path]:
         if args.count is not None and args.count > len(specs):
             raise UsageError(f"--count {args.count} is more than the {len(specs)} variations in {args.task}/{args.split}/{group}")
         for j, spec in enumerate(specs[: args.count]):
-            title = f"{group + ' ' if several_groups else ''}{args.split}[{j}] {_family(spec)}"
+            title = _wrap(f"{group + ' ' if several_groups else ''}{args.split}[{j}] {_family(spec)} {shape_label(spec)}")
             entries.append((spec, title, {"task": args.task, "split": args.split, "group": group, "index": j}))
     out = args.out or Path("demo_output/assets") / f"{args.task}_{args.split}"
-    return export(entries, out, preview=not args.no_preview, desc=f"{args.task} {args.split}")
+    return export(entries, out, preview=not args.no_preview, desc=f"{args.task} {args.split}", preview_links=args.preview_links)
 
 
 #: What ``sample --space`` chooses between: the size-only samplers or the shape-field ones.
@@ -178,6 +195,7 @@ def cmd_sample(args: argparse.Namespace) -> list[Path]:
     _check_count(args.count)
     if args.seed < 0:
         raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+    _check_preview_links(args.task, args.preview_links)
     specs = sample_specs(args.task, args.family, args.count, args.seed, args.space)
     entries = [
         (spec, _wrap(f"seed {args.seed} #{i} {_family(spec)} {shape_label(spec)}"), {"task": args.task, "seed": args.seed, "space": args.space, "index": i})
@@ -185,10 +203,10 @@ def cmd_sample(args: argparse.Namespace) -> list[Path]:
     ]
     suffix = "" if args.space == "sizes" else f"_{args.space}"
     out = args.out or Path("demo_output/assets") / f"{args.task}_sample{suffix}_{args.seed}"
-    return export(entries, out, preview=not args.no_preview, desc=f"{args.task} sample")
+    return export(entries, out, preview=not args.no_preview, desc=f"{args.task} sample", preview_links=args.preview_links)
 
 
-def _wrap(title: str, width: int = 44) -> str:
+def _wrap(title: str, width: int = 36) -> str:
     """Break a contact-sheet title into lines of at most about ``width`` characters."""
     lines, line = [], ""
     for word in title.split():
@@ -218,6 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--task", required=True, choices=V.TASKS)
         p.add_argument("--out", type=Path, default=None, help="output folder (default demo_output/assets/...)")
         p.add_argument("--no-preview", action="store_true", help="skip the preview.png contact sheet")
+        p.add_argument("--preview-links", nargs="+", default=None, help="draw only these links in the contact sheet (e.g. handle)")
 
     g = sub.add_parser("generate", help="export shipped variations (meshes, keypoints, hulls, preview)")
     common(g)

@@ -73,12 +73,22 @@ def _view_direction() -> np.ndarray:
     return np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
 
 
-def draw_object(ax, geometry: ObjectGeometry, transforms: Mapping[str, np.ndarray]) -> None:
+def draw_object(ax, geometry: ObjectGeometry, transforms: Mapping[str, np.ndarray], links: Sequence[str] | None = None) -> None:
     """Draw the links (shaded, in their colours) and the numbered keypoints of one object on a
-    3D axes, with a key of the keypoint names in the corner."""
+    3D axes, with a key of the keypoint names in the corner. ``links`` limits the drawing (and
+    the axes' extent) to those links and their keypoints (default: every link)."""
     ax.computed_zorder = False  # keep the keypoints on top of the meshes
     ax.set_proj_type("ortho")
     toward_camera = _view_direction()
+    if links is not None:
+        unknown = sorted(set(links) - set(geometry.links))
+        if unknown:
+            raise ValueError(f"no links {unknown} to draw; the object has {sorted(geometry.links)}")
+        geometry = ObjectGeometry(
+            {name: geometry.links[name] for name in links},
+            {k: v for k, v in geometry.keypoints.items() if v[0] in links},
+            geometry.axes_link,
+        )
     meshes = []
     for name, link in geometry.links.items():
         mesh = link_to_trimesh(link)
@@ -128,12 +138,14 @@ def render_preview(
     rest_poses: Sequence[RestPoses | None] | None = None,
     ncols: int = 5,
     dpi: int = 160,
+    links: Sequence[str] | None = None,
 ) -> Path:
     """Write a contact sheet, one 3D subplot per object, to ``path`` (PNG) and return the path.
 
     ``objects`` are specs, or (spec, geometry) pairs when the geometry is already generated; the
     spec places the links (``link_origins``). ``rest_poses`` optionally overrides, per object,
     the pose of some links in the object frame. ``titles`` default to the spec kind and hash.
+    ``links`` draws only those links (e.g. ``("handle",)`` to see door handles up close).
     """
     pairs = [o if isinstance(o, tuple) else (o, generate(o)) for o in objects]
     n = len(pairs)
@@ -150,7 +162,7 @@ def render_preview(
     FigureCanvasAgg(fig)
     for k, ((spec, geometry), title, overrides) in enumerate(zip(pairs, titles, rest_poses)):
         ax = fig.add_subplot(nrows, ncols, k + 1, projection="3d")
-        draw_object(ax, geometry, _link_transforms(spec, geometry, overrides))
+        draw_object(ax, geometry, _link_transforms(spec, geometry, overrides), links)
         ax.set_title(title, fontsize=7)
     height = cell * nrows
     fig.subplots_adjust(left=0.01, right=0.99, bottom=0.05 / height, top=1 - 0.2 / height, wspace=0.05, hspace=0.15)
