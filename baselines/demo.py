@@ -4,7 +4,7 @@ For each task: generate the held-out test objects (procedural generators), find 
 in the policy camera with the dense descriptors (``assets/descriptors/<family>.pt`` and the
 family's reference image), compose the Keypoints+Axes controllers chosen by the shipped PPO
 policy (``assets/policies/<env id>_tac_keypoints_axes.zip``) and roll it out. A task without a
-shipped policy falls back to the scripted TAC solver (``scripted_tac.py``, ground-truth
+shipped policy falls back to the scripted TAC solver (:mod:`tac_maniskill.scripted`, ground-truth
 keypoints), and the summary says so.
 
 Outputs under ``--out``:
@@ -20,7 +20,6 @@ Outputs under ``--out``:
 from __future__ import annotations
 
 import json
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,15 +28,13 @@ import numpy as np
 import tyro
 from tqdm import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import scripted_tac  # noqa: E402
-from evaluate import checkpoint_metadata  # noqa: E402
+from evaluate import checkpoint_metadata
 
-import tac_maniskill  # noqa: F401,E402
-from tac_maniskill import assets  # noqa: E402
-from tac_maniskill.assets.preview import render_preview  # noqa: E402
-from tac_maniskill.assets.variations import assets_dir  # noqa: E402
-from tac_maniskill.training import make_policy_env, run_policy_episode  # noqa: E402
+import tac_maniskill  # noqa: F401
+from tac_maniskill import assets, scripted
+from tac_maniskill.assets.preview import render_preview
+from tac_maniskill.assets.variations import assets_dir
+from tac_maniskill.training import make_policy_env, run_policy_episode
 
 TASKS = {"TAC-ButtonPress-v1": ("button_press", "default"), "TAC-BlockTumble-v1": ("block_tumble", "default"), "TAC-DoorOpen-v1": ("door_open", "simple")}
 METHOD = "tac_keypoints_axes"
@@ -93,10 +90,10 @@ def policy_rollout(model, meta: dict, env_id: str, variation: int, seed: int, vi
 
 
 def scripted_rollout(env_id: str, variation: int, seed: int, video: Path | None) -> dict:
-    sargs = scripted_tac.Args(env_id=env_id, split="test", seed=seed)
-    env = scripted_tac.make_env(sargs, variation, render=video is not None)
-    script = scripted_tac.SCRIPTS[scripted_tac.TASK_OF_ENV[env_id]]()
-    result = scripted_tac.run_episode(env, script, seed=seed + variation, video=video)
+    config = scripted.ScriptConfig(env_id=env_id, split="test", seed=seed)
+    env = scripted.make_env(config, variation, render=video is not None)
+    script = scripted.SCRIPTS[scripted.TASK_OF_ENV[env_id]]()
+    result = scripted.run_episode(env, script, seed=seed + variation, video=video)
     env.close()
     return {"variation": variation, **result}
 

@@ -16,7 +16,6 @@ One episode on each of the ``--variations`` held-out test variations; writes JSO
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, Optional
@@ -26,11 +25,10 @@ import torch
 import tyro
 from tqdm import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import train_keypoints_reinforce as T  # noqa: E402
+import train_keypoints_reinforce as T
 
-from tac_maniskill.keypoints_provider import GroundTruthKeypoints, resolve_provider  # noqa: E402
-from tac_maniskill.reinforce.keypoint_net import KeypointNet  # noqa: E402
+from tac_maniskill.keypoints_provider import GroundTruthKeypoints, resolve_provider
+from tac_maniskill.reinforce.keypoint_net import KeypointNet
 
 
 @dataclass

@@ -39,8 +39,8 @@ import tyro
 from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
-from scripted_tac import TASK_OF_ENV, Args as ScriptArgs, run_episode, script_for
 from tac_maniskill.demo_ppo import demo_losses
+from tac_maniskill.scripted import TASK_OF_ENV, ScriptConfig, run_episode, script_for
 from tac_maniskill.training import PAPER_PPO, PRIORITY_LEVELS, check_keypoints, evaluate_policy, make_policy_env, write_json
 from tac_maniskill.wrapper import SB3Env
 
@@ -53,7 +53,7 @@ class Args:
     single_keypoint: bool = False
     """the script's single-keypoint plan (door: handle_top only, ``ground_truth:handle_top``)"""
     two_level_plan: bool = False
-    """door: the plan whose every step fits two priority levels (``scripted_tac.TwoLevelDoorScript``);
+    """door: the plan whose every step fits two priority levels (``tac_maniskill.scripted.TwoLevelDoorScript``);
     the default door plan needs four and is sent in round-robin chunks, which a memoryless
     policy cannot always tell apart (a greedy clone can repeat one chunk forever)"""
     episodes: int = 40
@@ -98,8 +98,8 @@ def _check(args: Args) -> None:
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
 
-def _script_args(args: Args) -> ScriptArgs:
-    return ScriptArgs(env_id=args.env_id, single_keypoint=args.single_keypoint, two_level_plan=args.two_level_plan)
+def _script_args(args: Args) -> ScriptConfig:
+    return ScriptConfig(env_id=args.env_id, single_keypoint=args.single_keypoint, two_level_plan=args.two_level_plan)
 
 
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:

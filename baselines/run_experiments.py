@@ -9,17 +9,15 @@ kill continues the unfinished run from its last checkpoint and skips finished on
 
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Optional
 
 import tyro
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import train_ppo  # noqa: E402
+import train_ppo
 
-from tac_maniskill.training import ENV_IDS, METHODS  # noqa: E402
+from tac_maniskill.training import ENV_IDS, METHODS
 
 
 @dataclass

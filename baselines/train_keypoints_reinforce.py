@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,12 +37,11 @@ import torch
 import tyro
 from tqdm import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from evaluate import checkpoint_metadata  # noqa: E402
+from evaluate import checkpoint_metadata
 
-from tac_maniskill.reinforce.keypoint_net import KeypointNet  # noqa: E402
-from tac_maniskill.reinforce.learned_provider import LearnedKeypoints, image_to_input, masked_logits  # noqa: E402
-from tac_maniskill.reinforce.reinforce import (  # noqa: E402
+from tac_maniskill.reinforce.keypoint_net import KeypointNet
+from tac_maniskill.reinforce.learned_provider import LearnedKeypoints, image_to_input, masked_logits
+from tac_maniskill.reinforce.reinforce import (
     BASELINES,
     PAPER_EPISODES_PER_ITERATION,
     PAPER_LR,
@@ -53,7 +51,7 @@ from tac_maniskill.reinforce.reinforce import (  # noqa: E402
     make_optimizer,
     reinforce_loss,
 )
-from tac_maniskill.training import ENV_IDS, make_policy_env, prepare_run_dir, run_policy_episode, write_json  # noqa: E402
+from tac_maniskill.training import ENV_IDS, make_policy_env, prepare_run_dir, run_policy_episode, write_json
 
 
 @dataclass

@@ -1,18 +1,20 @@
 """Scripted closed-loop solvers over named TAC (Keypoints+Axes) controllers.
 
-Each task has a small state machine that picks, every policy step, an ordered tuple of
-controllers *by name* from the Keypoints+Axes set (ground-truth keypoints) and sends it through
-:class:`tac_maniskill.TACWrapper`; the phase changes read the simulator state (TCP pose,
-keypoints, handle and door angles). It shows that the wrapper's action space can do each
-task; it is not a learned policy. ``--controller-set manual`` sends the same plans through
+Each task has a small state machine (a :class:`Script`) that picks, every policy step, an
+ordered tuple of controllers *by name* from the Keypoints+Axes set (ground-truth keypoints) and
+sends it through :class:`tac_maniskill.TACWrapper`; the phase changes read the simulator state
+(TCP pose, keypoints, handle and door angles). It shows that the wrapper's action space can do
+each task; it is not a learned policy. ``controller_set="manual"`` sends the same plans through
 TAC (Manual)'s sets instead (the block's lines up sideways with ``pos(y_obj)@kp2``), to check
 that those sets can do the task too.
 
-    python baselines/scripted_tac.py --env-id TAC-DoorOpen-v1 --split test --out door.json \\
-        --video-dir videos --variations 0 1 2
+:func:`solve` runs a script on variations of a split (``baselines/scripted_tac.py`` is its
+command line); :func:`run_episode` runs one episode, optionally recording the steps
+(demonstrations for behaviour cloning) or executing another actor's actions (DAgger), and
+:func:`chunk_plan` cuts a plan to fewer priority levels.
 
-Writes JSON with ``env_id``, ``success_rate`` and per-variation ``results`` (variation,
-success, policy steps, control steps, last phase), and optionally one MP4 per variation.
+One module of about 440 lines: the three tasks' phase machines are read side by side (they
+share :class:`Script` and the view of the state) with the runner that sends their plans.
 
 Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
 
@@ -35,7 +37,7 @@ Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
   (``force(-x_obj)`` with the curl still holding the lever down). Once the door is off the
   latch, a lost grip is re-taken on the lever at rest (the latch no longer matters) and the pull
   continues (``force(-x_obj)`` with the rotation controllers following the door).
-  ``--two-level-plan`` sends the same phases at most two controllers a step
+  ``two_level_plan`` sends the same phases at most two controllers a step
   (:class:`TwoLevelDoorScript`: orienting rotates first and lines up once the rotation is
   done; reaching, pulling and re-grasping keep only the pointing rotation) instead of cutting
   the four-controller steps into chunks sent round robin: what the door's behaviour clones copy.
@@ -43,16 +45,14 @@ Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
 
 from __future__ import annotations
 
-import json
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
 import gymnasium as gym
 import numpy as np
 import torch
-import tyro
 from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
@@ -68,17 +68,14 @@ TASK_OF_ENV = {
 
 
 @dataclass
-class Args:
+class ScriptConfig:
+    """What a scripted rollout runs: the task, the split and how the plan is sent."""
+
     env_id: str = "TAC-ButtonPress-v1"
     """one of TAC-ButtonPress-v1, TAC-BlockTumble-v1, TAC-DoorOpen-v1"""
     split: str = "test"
-    out: Path = Path("results/scripted_tac.json")
-    video_dir: Optional[Path] = None
-    """write one MP4 per variation here (rendered every policy step)"""
     video_size: int = 512
     """video frame width and height, pixels"""
-    variations: Optional[list[int]] = None
-    """variation indices (default: the whole split)"""
     handle_family: Optional[str] = None
     """door only: simple (default), complex, config_a, config_b"""
     seed: int = 0
@@ -307,7 +304,7 @@ SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_
 TWO_LEVEL_SCRIPTS = {"door_open": TwoLevelDoorScript}  # tasks whose own plan needs more than two levels
 
 
-def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
+def make_env(args: ScriptConfig, variation: int, render: bool) -> TACWrapper:
     kwargs = dict(obs_mode="state", split=args.split, variation=variation)
     if args.handle_family is not None:
         kwargs["handle_family"] = args.handle_family
@@ -322,7 +319,7 @@ def make_env(args: Args, variation: int, render: bool) -> TACWrapper:
     return TACWrapper(env, args.controller_set, keypoints, priority_levels=levels, hold_steps=args.hold_steps)
 
 
-def script_for(args: Args) -> tuple[type, str]:
+def script_for(args: ScriptConfig) -> tuple[type, str]:
     """The script class for ``args`` and the keypoint provider it plans with."""
     task = TASK_OF_ENV[args.env_id]
     if args.two_level_plan:
@@ -395,7 +392,8 @@ def _frame(env) -> np.ndarray:
     return img[0] if img.ndim == 4 else img
 
 
-def main(args: Args) -> dict:
+def check_config(args: ScriptConfig) -> None:
+    """ValueError naming the field for a config no script can run."""
     if args.env_id not in TASK_OF_ENV:
         raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
     if args.max_levels is not None and args.max_levels < 1:
@@ -404,11 +402,18 @@ def main(args: Args) -> dict:
         raise ValueError(f"--controller-set {args.controller_set!r}: allowed {list(CONTROLLER_SETS)}")
     if args.single_keypoint and args.controller_set != "keypoints+axes":
         raise ValueError(f"--single-keypoint plans over the keypoints+axes set, not --controller-set {args.controller_set!r}")
+
+
+def solve(args: ScriptConfig, variations: Optional[list[int]] = None, video_dir: Optional[Path] = None) -> dict:
+    """One scripted episode per variation of ``args.split`` (default: the whole split), one MP4
+    each into ``video_dir`` if given: ``env_id``, the settings, ``success_rate``, ``solved`` and
+    per-variation ``results`` (variation, success, policy steps, control steps, last phase)."""
+    check_config(args)
     script_cls, keypoints = script_for(args)
     probe = make_env(args, 0, render=False)
     n_var = len(probe.unwrapped.specs)
     probe.close()
-    variations = list(range(n_var)) if args.variations is None else list(args.variations)
+    variations = list(range(n_var)) if variations is None else list(variations)
     bad = [v for v in variations if not 0 <= v < n_var]
     if bad:
         raise ValueError(f"--variations {bad}: allowed 0..{n_var - 1} for the {args.split} split")
@@ -416,13 +421,13 @@ def main(args: Args) -> dict:
     results = []
     t0 = time.time()
     for v in tqdm(variations, desc=args.env_id):
-        env = make_env(args, v, render=args.video_dir is not None)
-        video = None if args.video_dir is None else args.video_dir / f"{args.env_id}_{args.split}_{v:02d}.mp4"
+        env = make_env(args, v, render=video_dir is not None)
+        video = None if video_dir is None else video_dir / f"{args.env_id}_{args.split}_{v:02d}.mp4"
         r = run_episode(env, script, seed=args.seed + v, video=video)
         env.close()
         results.append({"variation": v, **r, **({"video": str(video)} if video else {})})
     solved = sum(r["success"] for r in results)
-    out = {
+    return {
         "env_id": args.env_id,
         "split": args.split,
         "handle_family": args.handle_family,
@@ -436,13 +441,4 @@ def main(args: Args) -> dict:
         "num_variations": len(results),
         "results": results,
         "wall_s": round(time.time() - t0, 1),
-        "args": {k: (str(x) if isinstance(x, Path) else x) for k, x in asdict(args).items()},
     }
-    print(f"{args.env_id} {args.split}: solved {solved}/{len(results)}")
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(out, indent=2) + "\n")
-    return out
-
-
-if __name__ == "__main__":
-    main(tyro.cli(Args))

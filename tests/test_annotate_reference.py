@@ -3,16 +3,11 @@ listed in its more_views, and a re-annotated first reference that keeps them."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines"))
-import annotate_reference  # noqa: E402
+import annotate_reference
 
-from tac_maniskill.keypoints.reference import load_reference, load_reference_views  # noqa: E402
+from tac_maniskill.keypoints.reference import load_reference, load_reference_views
 
 
 def test_projected_reference_and_added_views(tmp_path):

@@ -3,14 +3,10 @@
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines"))
-import bench_keypoints  # noqa: E402
+import bench_keypoints
 
 
 def test_update_keeps_other_groups_and_refuses_other_settings(tmp_path):

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import json
 import shutil
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines"))
-import demo  # noqa: E402
+import demo
 
 
 def _run_shipped_policy(env_id: str, out: Path, monkeypatch) -> dict:

@@ -1,8 +1,6 @@
 """PPO with a behaviour-cloning term on demonstrations (tac_maniskill.demo_ppo)."""
 
 import json
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -13,8 +11,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 from tac_maniskill.demo_ppo import PPOWithDemos, demo_losses, demo_weight, load_demonstrations
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "baselines"))
-import train_ppo  # noqa: E402
+import train_ppo
 
 NVEC = (3, 4)
 DEMO_ACTION = (2, 1)

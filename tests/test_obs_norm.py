@@ -2,18 +2,12 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
 from gymnasium import spaces
 
 from tac_maniskill.obs_norm import RunningObsNorm, obs_normalizers
-
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines"))
 
 
 def test_running_statistics_match_the_whole_batch():

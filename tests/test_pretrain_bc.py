@@ -4,17 +4,13 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines"))
 
-import pretrain_bc  # noqa: E402
-import train_ppo  # noqa: E402
+import pretrain_bc
+import train_ppo
 
 
 def test_discounted_returns():

@@ -4,8 +4,6 @@ the trainer end to end (bad input, a short run, kill-free resume, evaluation).""
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -17,12 +15,10 @@ from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
 from tac_maniskill.reinforce.reinforce import ReturnBaseline, log_prob, make_optimizer, reinforce_loss
 from tac_maniskill.training import make_policy_env
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines"))
-import evaluate_keypoints  # noqa: E402
-import report_reinforce  # noqa: E402
-import train_keypoints_reinforce as T  # noqa: E402
-import train_ppo  # noqa: E402
+import evaluate_keypoints
+import report_reinforce
+import train_keypoints_reinforce as T
+import train_ppo
 
 
 def test_log_prob_sums_over_keypoints():

@@ -8,13 +8,12 @@ level count its PPO policies train with.
 """
 
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "baselines"))
-from scripted_tac import Args, TwoLevelDoorScript, chunk_plan, main  # noqa: E402
+from scripted_tac import Args, main
+
+from tac_maniskill.scripted import TwoLevelDoorScript, chunk_plan
 
 CASES = {
     "TAC-ButtonPress-v1": [0, 1],

@@ -14,12 +14,11 @@ import pytest
 import torch
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "baselines"))
 
-import evaluate  # noqa: E402
-import report  # noqa: E402
-import train_ppo  # noqa: E402
-from tac_maniskill.training import rollout_n_steps  # noqa: E402
+import evaluate
+import report
+import train_ppo
+from tac_maniskill.training import rollout_n_steps
 
 
 def small_args(tmp_path: Path, **kw) -> train_ppo.Args:
