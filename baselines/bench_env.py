@@ -24,8 +24,7 @@ import tyro
 from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401
-
-TASK_IDS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1")
+from tac_maniskill.tasks import ENV_IDS as TASK_IDS
 REFERENCE_ID = "PushCube-v1"
 
 

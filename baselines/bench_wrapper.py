@@ -37,9 +37,8 @@ import tyro
 from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401
+from tac_maniskill.tasks import ENV_IDS as TASK_IDS
 from tac_maniskill.wrapper import TACWrapper
-
-TASK_IDS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1")
 
 
 @dataclass

@@ -34,9 +34,10 @@ import tac_maniskill  # noqa: F401
 from tac_maniskill import assets, scripted
 from tac_maniskill.assets.preview import render_preview
 from tac_maniskill.assets.variations import assets_dir
+from tac_maniskill.tasks import REGISTRY
 from tac_maniskill.training import make_policy_env, run_policy_episode
 
-TASKS = {"TAC-ButtonPress-v1": ("button_press", "default"), "TAC-BlockTumble-v1": ("block_tumble", "default"), "TAC-DoorOpen-v1": ("door_open", "simple")}
+TASKS = {env_id: (t.task, t.default_group) for env_id, t in REGISTRY.items()}
 METHOD = "tac_keypoints_axes"
 
 

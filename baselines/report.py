@@ -23,14 +23,11 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from tac_maniskill.tasks import REGISTRY
 from tac_maniskill.training import ENV_IDS, METHODS, method_label, parse_method_label
 
-#: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds.
-PAPER = {
-    "TAC-ButtonPress-v1": {"ee_space": (0.98, 0.01), "tac_manual": (1.0, 0.0), "tac_keypoints_axes": (1.0, 0.0)},
-    "TAC-BlockTumble-v1": {"ee_space": (0.487, 0.26), "tac_manual": (0.96, 0.03), "tac_keypoints_axes": (0.932, 0.04)},
-    "TAC-DoorOpen-v1": {"ee_space": (0.0, 0.0), "tac_manual": (0.97, 0.01), "tac_keypoints_axes": (0.94, 0.05)},
-}
+#: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds (the registry's ``paper``).
+PAPER = {env_id: dict(t.paper) for env_id, t in REGISTRY.items()}
 
 
 @dataclass

@@ -61,11 +61,12 @@ from tac_maniskill.training import (
 )
 from tac_maniskill.obs_norm import RunningObsNorm, obs_normalizers
 from tac_maniskill.ppo_diagnostics import UpdateDiagnostics
+from tac_maniskill.tasks import REGISTRY
 
 REWARD_NORM_FILE = "reward_norm.pkl"
 
-#: Policy-step budget per task shared by all methods: enough for discrete PPO from scratch.
-DEFAULT_BUDGET = {"TAC-ButtonPress-v1": 100_000, "TAC-BlockTumble-v1": 500_000, "TAC-DoorOpen-v1": 1_000_000}
+#: Policy-step budget per task shared by all methods (the registry's ``budget``).
+DEFAULT_BUDGET = {env_id: t.budget for env_id, t in REGISTRY.items()}
 #: Held-out evaluations per run when --eval-every is not given (every budget / this many steps).
 DEFAULT_EVALS_PER_RUN = 10
 #: Settings of a run that --resume must not change (a run folder holds one configuration).

@@ -57,14 +57,10 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from tac_maniskill.controllers import tcp_pose_in_base
+from tac_maniskill.tasks import REGISTRY, task
 from tac_maniskill.wrapper import TACWrapper
-from tac_maniskill.training import EPISODE_POLICY_STEPS
 
-TASK_OF_ENV = {
-    "TAC-ButtonPress-v1": "button_press",
-    "TAC-BlockTumble-v1": "block_tumble",
-    "TAC-DoorOpen-v1": "door_open",
-}
+TASK_OF_ENV = {env_id: t.task for env_id, t in REGISTRY.items()}
 
 
 @dataclass
@@ -81,7 +77,7 @@ class ScriptConfig:
     seed: int = 0
     hold_steps: int = 2
     max_episode_steps: Optional[int] = None
-    """control-step limit (default: the paper's episode, EPISODE_POLICY_STEPS × hold_steps)"""
+    """control-step limit (default: the paper's episode, the task's episode_policy_steps × hold_steps)"""
     max_levels: Optional[int] = None
     """compose at most this many controllers per policy step (default: the script's own levels);
     a longer plan is sent in chunks of this size on successive policy steps, round robin — what a
@@ -309,7 +305,7 @@ def make_env(args: ScriptConfig, variation: int, render: bool) -> TACWrapper:
     if args.handle_family is not None:
         kwargs["handle_family"] = args.handle_family
     # the paper's episode: 120 policy steps (door 240), as in training
-    kwargs["max_episode_steps"] = args.max_episode_steps or EPISODE_POLICY_STEPS[args.env_id] * args.hold_steps
+    kwargs["max_episode_steps"] = args.max_episode_steps or task(args.env_id).episode_policy_steps * args.hold_steps
     if render:
         kwargs["render_mode"] = "rgb_array"
         kwargs["human_render_camera_configs"] = dict(width=args.video_size, height=args.video_size)

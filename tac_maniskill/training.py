@@ -16,23 +16,20 @@ Episodes last ``EPISODE_POLICY_STEPS`` policy steps (the paper: 120, door 240); 
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
 from typing import Any, Callable, NamedTuple
 
 import gymnasium as gym
 import numpy as np
 
+from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, PPOSettings, ppo_update_sizes, rollout_n_steps  # noqa: F401
+from tac_maniskill.tasks import ENV_IDS, REGISTRY
+
 METHODS = ("ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes")
-ENV_IDS = ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1")
-EPISODE_POLICY_STEPS = {"TAC-ButtonPress-v1": 120, "TAC-BlockTumble-v1": 120, "TAC-DoorOpen-v1": 240}
+#: per-task views of the registry (:mod:`tac_maniskill.tasks`)
+EPISODE_POLICY_STEPS = {env_id: t.episode_policy_steps for env_id, t in REGISTRY.items()}
 HOLD_STEPS = 2  #: control steps per policy step (policy 10 Hz, control 20 Hz)
-#: Priority levels L a TAC policy composes per step. The block needs two: a deep block tips only
-#: when the finger rises while it pushes (``force(x_obj)`` with ``force(z_obj)`` in its null
-#: space, see baselines/scripted_tac.py). The door's scripted solver composes up to four; cut to
-#: chunks of two it solved 6/6 training doors in 86–139 of the 240 policy steps, cut to one 5/6
-#: in 198–240 (the pull must keep the lever turned down), so the door trains with two. The
-#: button trains with one.
-PRIORITY_LEVELS = {"TAC-ButtonPress-v1": 1, "TAC-BlockTumble-v1": 2, "TAC-DoorOpen-v1": 2}
+#: Priority levels L a TAC policy composes per step (why these: :mod:`tac_maniskill.tasks`).
+PRIORITY_LEVELS = {env_id: t.priority_levels for env_id, t in REGISTRY.items()}
 #: Training envs draw a new variation every this many resets (a rebuild costs ~0.1–0.6 s, most
 #: of it ManiSkill's gc.collect, which dominates when a good policy finishes episodes quickly);
 #: every reset still draws a new pose. Evaluation fixes the variation.
@@ -119,54 +116,6 @@ def parse_method_label(label: str) -> MethodLabel:
         raise ValueError(f"{label!r}: only {list(KEYPOINT_METHODS)} take a keypoint provider suffix")
     return MethodLabel(method, keypoints or (DEFAULT_KEYPOINTS if method in KEYPOINT_METHODS else "ground_truth"), levels,
                        flags["norm"], flags["init"], minibatch, flags["demos"], tag if plus else None)
-
-
-@dataclass(frozen=True)
-class PPOSettings:
-    """The paper's Table III, per task."""
-
-    n_steps: int = 120
-    gamma: float = 0.995
-    ent_coef: float = 0.01
-    learning_rate: float = 2.5e-4
-    vf_coef: float = 0.5
-    max_grad_norm: float = 0.5
-    gae_lambda: float = 0.95
-    n_minibatches: int = 30
-    n_epochs: int = 4
-    clip_range: float = 0.2
-
-
-#: The paper ran ~20 environments in parallel: one PPO update saw n_steps x 20 samples.
-PAPER_ROLLOUT_ENVS = 20
-
-
-def rollout_n_steps(n_steps: int, rollout_envs: int, num_envs: int) -> int:
-    """Steps each of ``num_envs`` env processes collects per PPO update so that an update sees
-    ``n_steps * rollout_envs`` samples, as with ``rollout_envs`` parallel envs of ``n_steps``
-    each (``rollout_envs`` 0: ``n_steps`` per process)."""
-    if n_steps < 1 or num_envs < 1 or rollout_envs < 0:
-        raise ValueError(f"n_steps={n_steps}, num_envs={num_envs} must be >= 1 and rollout_envs={rollout_envs} >= 0")
-    return n_steps if rollout_envs == 0 else max(1, round(n_steps * rollout_envs / num_envs))
-
-
-def ppo_update_sizes(n_steps: int, n_minibatches: int, num_envs: int, rollout_envs: int = PAPER_ROLLOUT_ENVS,
-                     minibatch_size: int | None = None) -> dict[str, int]:
-    """The sizes of one PPO update: ``n_steps_per_env`` (what each of ``num_envs`` env
-    processes or batched scenes collects), ``samples`` (n_steps_per_env × num_envs, the
-    rollout an update learns from) and ``minibatch`` (``minibatch_size``, default ``samples //
-    n_minibatches``). With the defaults an update is the paper's: n_steps × 20 samples (2400;
-    door 4800) in minibatches of 80 (door 120), whatever the number of processes."""
-    per_env = rollout_n_steps(n_steps, rollout_envs, num_envs)
-    samples = per_env * num_envs
-    return {"n_steps_per_env": per_env, "samples": samples, "minibatch": minibatch_size or max(1, samples // n_minibatches)}
-
-
-PAPER_PPO = {
-    "TAC-ButtonPress-v1": PPOSettings(),
-    "TAC-BlockTumble-v1": PPOSettings(vf_coef=0.1),
-    "TAC-DoorOpen-v1": PPOSettings(n_steps=240, ent_coef=0.01, n_minibatches=40),
-}
 
 
 def check_env_id(env_id: str) -> None:

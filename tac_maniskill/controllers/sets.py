@@ -58,6 +58,7 @@ from tac_maniskill.controllers.specs import (
     Gains,
     Kind,
 )
+from tac_maniskill.tasks import REGISTRY, TASK_KEYS
 
 __all__ = [
     "TASKS",
@@ -72,36 +73,15 @@ __all__ = [
     "named_controllers",
 ]
 
-TASKS = ("button_press", "block_tumble", "door_open")
+TASKS = TASK_KEYS
 SET_KINDS = ("manual", "keypoints", "keypoints+axes")
 
-KEYPOINT_NAMES = {
-    "button_press": ("button_center", "button_rim"),
-    "block_tumble": tuple(f"near_edge_{i}" for i in range(5)) + tuple(f"top_center_{i}" for i in range(5)),
-    "door_open": ("handle_root", "handle_middle", "handle_end", "handle_top"),
-}
-
-# Force gains: the arm is position controlled, and pressing on a rigid surface it measured about
-# 4.7 kN/m between the commanded offset and the contact force (1 cm -> ~45 N). The admittance
-# law dx = k_f (f_d - f) is stable only for k_f * 4700 < 1, so k_f = 1.5e-4 m/N (k_f K ~ 0.7).
-# In free space the EE then moves k_f * f_d per control step (commanded; the arm achieves ~0.4
-# of it), and against a rigid surface it settles at f ~ f_d * k_f K / (1 + k_f K) ~ 0.41 f_d.
-TASK_GAINS = {
-    "button_press": Gains(f_d=40.0, k_f=1.5e-4),  # ~16 N on the box; the button needs < 7 N
-    "block_tumble": Gains(f_d=100.0, k_f=1.5e-4),  # 1.5 cm/step free; a 0.3 kg block tips at a few N
-    "door_open": Gains(f_d=80.0, k_f=1.5e-4, curl_speed=0.015),  # 1.2 cm/step pull
-}
-
-TASK_REFRESH = {
-    # the box and button stay where they are: keypoints read once, as from a camera image at reset
-    "button_press": "reset",
-    # the block moves once pushed, the handle turns and the door swings while manipulated: the
-    # targets and object axes follow them (after every policy step, i.e. within 0.1 s)
-    "block_tumble": "policy_step",
-    "door_open": "policy_step",
-}
-
-_DEFAULT_GRIPPER = {"button_press": GRIPPER_CLOSED, "block_tumble": GRIPPER_CLOSED, "door_open": GRIPPER_OPEN}
+# Per-task views of the task registry (:mod:`tac_maniskill.tasks`, where the values are set and
+# explained), by task key.
+KEYPOINT_NAMES = {t.task: t.keypoint_names for t in REGISTRY.values()}
+TASK_GAINS = {t.task: Gains(**t.gains) for t in REGISTRY.values()}
+TASK_REFRESH = {t.task: t.refresh for t in REGISTRY.values()}
+_DEFAULT_GRIPPER = {t.task: {"open": GRIPPER_OPEN, "closed": GRIPPER_CLOSED}[t.default_gripper] for t in REGISTRY.values()}
 
 W = {c: Axis("w", i) for i, c in enumerate("xyz")}
 O = {c: Axis("obj", i) for i, c in enumerate("xyz")}

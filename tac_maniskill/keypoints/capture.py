@@ -30,6 +30,8 @@ import numpy as np
 import sapien
 import torch
 
+from tac_maniskill.tasks import REGISTRY
+
 __all__ = [
     "FamilySpec",
     "FAMILIES",
@@ -67,13 +69,17 @@ class FamilySpec:
     axes_method: str = "gravity_minrect"  #: default estimator of the object axes from the point cloud (``axes.AXES_METHODS``)
 
 
+def _family(name: str, **kwargs) -> FamilySpec:
+    """The capture settings of an object family, its task and env id from the task registry."""
+    t = next(t for t in REGISTRY.values() if t.family == name)
+    return FamilySpec(name, t.task, t.env_id, **kwargs)
+
+
 FAMILIES: dict[str, FamilySpec] = {
-    "button": FamilySpec("button", "button_press", "TAC-ButtonPress-v1", azimuth_range=(-150.0, -20.0), focus_links=("button",)),
-    "block": FamilySpec("block", "block_tumble", "TAC-BlockTumble-v1", azimuth_range=(-150.0, -20.0)),
-    "door": FamilySpec(
+    "button": _family("button", azimuth_range=(-150.0, -20.0), focus_links=("button",)),
+    "block": _family("block", azimuth_range=(-150.0, -20.0)),
+    "door": _family(
         "door",
-        "door_open",
-        "TAC-DoorOpen-v1",
         env_kwargs={"handle_family": "simple"},
         focus_keypoints=("handle_root", "handle_middle", "handle_end"),
         azimuth_range=(-170.0, -85.0),
