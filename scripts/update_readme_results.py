@@ -1,4 +1,4 @@
-"""Paste results/ppo/table.md (written by baselines/report.py) into README.md between the
+"""Paste results/ppo/headline.md (written by baselines/report.py) into README.md between the
 ``<!-- results:begin -->`` and ``<!-- results:end -->`` markers.
 
     python scripts/update_readme_results.py           # rewrite the README's block
@@ -27,7 +27,7 @@ def pasted(readme: str, table: str) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--readme", type=Path, default=ROOT / "README.md")
-    ap.add_argument("--table", type=Path, default=ROOT / "results" / "ppo" / "table.md")
+    ap.add_argument("--table", type=Path, default=ROOT / "results" / "ppo" / "headline.md")
     ap.add_argument("--check", action="store_true", help="only check that the README holds the current table")
     args = ap.parse_args(argv)
     readme = args.readme.read_text()
