@@ -308,8 +308,8 @@ def test_shipped_variations_match_make_splits():
     [
         (("door", "test"), r"unknown task 'door'; allowed \['button_press', 'block_tumble', 'door_open'\]"),
         (("door_open", "val"), r"unknown split 'val'; allowed \['train', 'test'\]"),
-        (("door_open", "test", "fancy"), r"unknown variation group for door_open 'fancy'; allowed \['simple', 'complex', 'config_a', 'config_b'\]"),
-        (("block_tumble", "test", "simple"), r"unknown variation group for block_tumble 'simple'; allowed \['default'\]"),
+        (("door_open", "test", "fancy"), r"unknown variation group for door_open 'fancy'; allowed \['simple', 'complex', 'config_a', 'config_b', 'varied'\]"),
+        (("block_tumble", "test", "simple"), r"unknown variation group for block_tumble 'simple'; allowed \['default', 'varied'\]"),
     ],
 )
 def test_load_variations_rejects_unknown_names(args, match):
