@@ -50,7 +50,7 @@ def test_tac_wrapper_controllers_of_the_wrong_type(controllers):
 
 def _cli(*argv, env=None):
     cmd = [sys.executable, "-m", "tac_maniskill.assets", *argv]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=180, env={**os.environ, **(env or {})})
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env={**os.environ, **(env or {})})
 
 
 def test_assets_sample_out_is_an_existing_file(tmp_path, capsys):

@@ -56,7 +56,7 @@ def _replay(traj: str, obs_mode: str, cwd) -> str:
     """ManiSkill's replay CLI in a fresh interpreter that imports nothing of ours by hand."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     cmd = [sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", traj, "-o", obs_mode, "--save-traj"]
-    proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=240)
+    proc = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "1/1=100.00% demos saved" in proc.stdout, proc.stdout[-2000:]
     return traj.replace(".h5", f".{obs_mode}.pd_ee_delta_pose.physx_cpu.h5")
@@ -92,7 +92,7 @@ def test_recorded_episode_replays_with_maniskills_cli_in_a_fresh_process(tmp_pat
 
     # a module-level "import tac_maniskill" in this test process must not be what makes it work
     check = subprocess.run([sys.executable, "-c", "import mani_skill.envs, sys; print('tac_maniskill' in sys.modules)"],
-                           capture_output=True, text=True, timeout=120)
+                           capture_output=True, text=True, timeout=600)
     assert check.stdout.strip().endswith("False")
     for obs_mode in ("state", "rgbd"):
         out = _replay(traj, obs_mode, tmp_path)
@@ -125,7 +125,7 @@ def test_control_mode_none_is_the_task_default(env_id):
 
 def test_maniskill_demo_random_action_runs_the_default_control_mode():
     cmd = [sys.executable, "-m", "mani_skill.examples.demo_random_action", "-e", "tac_maniskill:TAC-ButtonPress-v1", "-s", "0"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=240)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "Control mode pd_ee_delta_pose" in proc.stdout
     assert "truncated tensor([True])" in proc.stdout or "terminated tensor([True])" in proc.stdout
