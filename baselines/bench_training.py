@@ -38,17 +38,9 @@ import numpy as np
 import tyro
 
 import train_ppo
-from tac_maniskill.training import (
-    ENV_IDS,
-    HOLD_STEPS,
-    METHODS,
-    PAPER_PPO,
-    PAPER_ROLLOUT_ENVS,
-    TRAIN_RECONFIGURE_EVERY,
-    _task_kwargs,
-    check_env_id,
-    check_method,
-)
+from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, TRAIN_RECONFIGURE_EVERY, _task_kwargs, check_env_id, check_method
+from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS
+from tac_maniskill.tasks import ENV_IDS
 
 
 @dataclass

@@ -28,14 +28,14 @@ import numpy as np
 import tyro
 from tqdm import tqdm
 
-from evaluate import checkpoint_metadata
-
 import tac_maniskill  # noqa: F401
 from tac_maniskill import assets, scripted
 from tac_maniskill.assets.preview import render_preview
 from tac_maniskill.assets.variations import assets_dir
+from tac_maniskill.rl.checkpoints import checkpoint_metadata
+from tac_maniskill.rl.envs import make_policy_env
+from tac_maniskill.rl.evaluation import run_policy_episode
 from tac_maniskill.tasks import REGISTRY
-from tac_maniskill.training import make_policy_env, run_policy_episode
 
 TASKS = {env_id: (t.task, t.default_group) for env_id, t in REGISTRY.items()}
 METHOD = "tac_keypoints_axes"

@@ -20,7 +20,7 @@ import tyro
 
 import tac_maniskill  # noqa: F401
 from tac_maniskill.keypoints import DescriptorKeypoints
-from tac_maniskill.training import evaluate_policy
+from tac_maniskill.rl.evaluation import evaluate_policy
 
 
 @dataclass

@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 import train_keypoints_reinforce as T
 
-from tac_maniskill.keypoints_provider import GroundTruthKeypoints, resolve_provider
+from tac_maniskill.keypoints.provider import GroundTruthKeypoints, resolve_provider
 from tac_maniskill.reinforce.keypoint_net import KeypointNet
 
 

@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from tac_maniskill.training import ENV_IDS, METHODS, check_env_id, check_method, evaluate_policy
+from tac_maniskill.rl.envs import METHODS, check_env_id, check_method
+from tac_maniskill.rl.evaluation import evaluate_policy
+from tac_maniskill.tasks import ENV_IDS
 
 
 class UniformPolicy:
@@ -51,7 +53,7 @@ class Args:
 
 def evaluate_random(env_id: str, method: str, variations: int = 15, episodes_per_variation: int = 1, seed: int = 0,
                     keypoints: str = "descriptor") -> dict:
-    from tac_maniskill.training import make_policy_env
+    from tac_maniskill.rl.envs import make_policy_env
 
     check_env_id(env_id)
     check_method(method)

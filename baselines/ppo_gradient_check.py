@@ -4,7 +4,7 @@
 
 Collects one update's rollout (the paper's n_steps x 20 samples, 2400; door 4800) with the
 freshly initialised policy (close to uniform over the controllers) on the train variations,
-then measures on its minibatches (``tac_maniskill.ppo_diagnostics.update_diagnostics``): the
+then measures on its minibatches (``tac_maniskill.rl.ppo_diagnostics.update_diagnostics``): the
 gradient norms of the policy, value (× vf_coef) and entropy terms and the factor SB3's global
 clip to ``max_grad_norm`` multiplies the step by — once with the raw rewards and once with the
 rewards divided by the std of the discounted return (what ``train_ppo --reward-norm`` does with
@@ -23,8 +23,8 @@ import torch
 import tyro
 
 import train_ppo
-from tac_maniskill.ppo_diagnostics import update_diagnostics
-from tac_maniskill.training import env_factory
+from tac_maniskill.rl.envs import env_factory
+from tac_maniskill.rl.ppo_diagnostics import update_diagnostics
 
 
 @dataclass

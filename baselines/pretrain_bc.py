@@ -39,9 +39,12 @@ import tyro
 from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
-from tac_maniskill.demo_ppo import demo_losses
+from tac_maniskill.rl.envs import PRIORITY_LEVELS, check_keypoints, make_policy_env
+from tac_maniskill.rl.evaluation import evaluate_policy
+from tac_maniskill.rl.ppo_with_demos import demo_losses
+from tac_maniskill.rl.presets import PAPER_PPO
+from tac_maniskill.rl.runs import write_json
 from tac_maniskill.scripted import TASK_OF_ENV, ScriptConfig, run_episode, script_for
-from tac_maniskill.training import PAPER_PPO, PRIORITY_LEVELS, check_keypoints, evaluate_policy, make_policy_env, write_json
 from tac_maniskill.wrapper import SB3Env
 
 METHOD = "tac_keypoints_axes"  # the scripts plan over the Keypoints+Axes set

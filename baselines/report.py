@@ -23,8 +23,9 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from tac_maniskill.tasks import REGISTRY
-from tac_maniskill.training import ENV_IDS, METHODS, method_label, parse_method_label
+from tac_maniskill.rl.envs import METHODS
+from tac_maniskill.rl.labels import method_label, parse_method_label
+from tac_maniskill.tasks import ENV_IDS, REGISTRY
 
 #: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds (the registry's ``paper``).
 PAPER = {env_id: dict(t.paper) for env_id, t in REGISTRY.items()}

@@ -17,7 +17,8 @@ import tyro
 
 import train_ppo
 
-from tac_maniskill.training import ENV_IDS, METHODS
+from tac_maniskill.rl.envs import METHODS
+from tac_maniskill.tasks import ENV_IDS
 
 
 @dataclass

@@ -17,8 +17,8 @@ from typing import Optional
 
 import tyro
 
+from tac_maniskill.rl.runs import write_json
 from tac_maniskill.scripted import ScriptConfig, solve
-from tac_maniskill.training import write_json
 
 
 @dataclass

@@ -37,7 +37,6 @@ import torch
 import tyro
 from tqdm import tqdm
 
-from evaluate import checkpoint_metadata
 
 from tac_maniskill.reinforce.keypoint_net import KeypointNet
 from tac_maniskill.reinforce.learned_provider import LearnedKeypoints, image_to_input, masked_logits
@@ -51,7 +50,11 @@ from tac_maniskill.reinforce.reinforce import (
     make_optimizer,
     reinforce_loss,
 )
-from tac_maniskill.training import ENV_IDS, make_policy_env, prepare_run_dir, run_policy_episode, write_json
+from tac_maniskill.rl.checkpoints import checkpoint_metadata
+from tac_maniskill.rl.envs import make_policy_env
+from tac_maniskill.rl.evaluation import run_policy_episode
+from tac_maniskill.rl.runs import prepare_run_dir, write_json
+from tac_maniskill.tasks import ENV_IDS
 
 
 @dataclass

@@ -3,10 +3,10 @@
     python baselines/train_ppo.py --env-id TAC-DoorOpen-v1 --method tac_keypoints_axes --seed 0
 
 Methods: ``ee_space`` (continuous pd_ee_delta_pose), ``tac_manual``, ``tac_keypoints``,
-``tac_keypoints_axes`` (see ``tac_maniskill.training``). Trains on the train split with
+``tac_keypoints_axes`` (see :mod:`tac_maniskill.rl.envs`). Trains on the train split with
 ``--num-envs`` CPU envs (one per subprocess) or, with ``--sim-backend physx_cuda`` on a CUDA
 machine, one batched ManiSkill env of ``--num-envs`` GPU-simulated scenes
-(``training.make_batched_vec_env``; built and tested on the CPU simulator with one env, not yet
+(``rl.envs.make_batched_vec_env``; built and tested on the CPU simulator with one env, not yet
 run on a GPU); writes to ``<run-dir>/<env id>/<method>/seed<k>/``:
 
 The PPO update is the paper's whatever the number of env processes: n_steps x 20 samples
@@ -24,7 +24,7 @@ success) the value loss's gradient was ~6x the policy's and SB3's global clip to
 - ``eval.json``: success on the held-out test variations every ``--eval-every`` policy steps;
 - TensorBoard logs under ``tb/`` (PPO losses, ``train/approx_kl``, ``train/entropy_loss``,
   ``rollout/success``, ``eval/success_rate`` vs env steps, and ``diag/``: the policy, value and
-  entropy gradient norms and the clip's scale, :mod:`tac_maniskill.ppo_diagnostics`).
+  entropy gradient norms and the clip's scale, :mod:`tac_maniskill.rl.ppo_diagnostics`).
 
 A run directory that holds a finished run is not overwritten without ``--resume`` or ``--force``.
 """
@@ -42,25 +42,13 @@ import numpy as np
 import tyro
 from tqdm import tqdm
 
-from tac_maniskill.training import (
-    HOLD_STEPS,
-    PAPER_PPO,
-    PAPER_ROLLOUT_ENVS,
-    EvalEnvs,
-    check_env_id,
-    check_keypoints,
-    check_method,
-    env_factory,
-    evaluate_policy,
-    method_label,
-    ppo_update_sizes,
-    prepare_run_dir,
-    read_run_state,
-    rebuild_run_state,
-    write_json,
-)
-from tac_maniskill.obs_norm import RunningObsNorm, obs_normalizers
-from tac_maniskill.ppo_diagnostics import UpdateDiagnostics
+from tac_maniskill.rl.envs import HOLD_STEPS, check_env_id, check_keypoints, check_method, env_factory
+from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy
+from tac_maniskill.rl.labels import method_label
+from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
+from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
+from tac_maniskill.rl.ppo_diagnostics import UpdateDiagnostics
+from tac_maniskill.rl.runs import prepare_run_dir, read_run_state, rebuild_run_state, write_json
 from tac_maniskill.tasks import REGISTRY
 
 REWARD_NORM_FILE = "reward_norm.pkl"
@@ -137,7 +125,7 @@ class Args:
     """a ``.demos.npz`` of the scripted plan (written by baselines/pretrain_bc.py beside its
     clone): every PPO update is followed by one epoch of behaviour cloning on it, its loss
     weighted --demo-coef x --demo-decay^k at the k-th update (DAPG-style fine-tuning,
-    tac_maniskill.demo_ppo; TAC methods). Filed as ``<label>-demos`` (pass the same --demos with --resume)"""
+    tac_maniskill.rl.ppo_with_demos; TAC methods). Filed as ``<label>-demos`` (pass the same --demos with --resume)"""
     demo_coef: float = 1.0
     """weight of the demonstrations' negative log-likelihood (with --demos)"""
     demo_decay: float = 1.0
@@ -207,7 +195,7 @@ def _validate(args: Args) -> int:
             raise FileNotFoundError(f"--demos {args.demos}: no such file (a .demos.npz from baselines/pretrain_bc.py)")
         if args.obs_norm != "none":
             raise ValueError(f"--demos with --obs-norm {args.obs_norm}: the demonstrations' observations are raw; pass --obs-norm none")
-        from tac_maniskill.demo_ppo import check_demo_schedule
+        from tac_maniskill.rl.ppo_with_demos import check_demo_schedule
 
         check_demo_schedule(args.demo_coef, args.demo_decay)
     if args.init_from is not None and args.obs_norm != "none":
@@ -398,7 +386,7 @@ def _train(args: Args) -> Path:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     if args.demos is not None:
-        from tac_maniskill.demo_ppo import PPOWithDemos as PPO
+        from tac_maniskill.rl.ppo_with_demos import PPOWithDemos as PPO
     else:
         from stable_baselines3 import PPO
 
@@ -408,7 +396,7 @@ def _train(args: Args) -> Path:
     if args.record_actions is not None:
         env_kwargs["action_log"] = str(args.record_actions)
     if args.sim_backend == "physx_cuda":
-        from tac_maniskill.training import make_batched_vec_env
+        from tac_maniskill.rl.envs import make_batched_vec_env
 
         venv = make_batched_vec_env(num_envs=args.num_envs, sim_backend=args.sim_backend, **env_kwargs)
     else:
@@ -417,7 +405,7 @@ def _train(args: Args) -> Path:
     venv.seed(args.seed)
     demos = None
     if args.demos is not None:  # checked before the run writes its state
-        from tac_maniskill.demo_ppo import load_demonstrations
+        from tac_maniskill.rl.ppo_with_demos import load_demonstrations
 
         try:
             demos = load_demonstrations(args.demos, venv.observation_space, venv.action_space)

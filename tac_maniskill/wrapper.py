@@ -27,7 +27,7 @@ registered 120-step limit is 60 policy steps; pass ``max_episode_steps=120 * k``
 **Gripper.** Gripper controllers set a target that persists; at reset it is the set's default
 (closed for button and block, whose controllers never open it; open for the door).
 
-**Keypoints and axes.** Read from the keypoint provider (``keypoints_provider``) at reset and
+**Keypoints and axes.** Read from the keypoint provider (``keypoints.provider``) at reset and
 then on a schedule: ``keypoint_refresh`` = "reset" | "policy_step" | "control_step". By
 default it is the coarser of the task's schedule and the provider's: the button's box stays
 put, so once at reset (as from one camera image); the block moves once pushed and the door's
@@ -83,7 +83,8 @@ from tac_maniskill.controllers.specs import (
     Targets,
     candidate_axes,
 )
-from tac_maniskill.keypoints_provider import (
+from tac_maniskill.batching import masked_update
+from tac_maniskill.keypoints.provider import (
     REFRESH_MODES,
     GroundTruthKeypoints,
     coarsest_refresh,
@@ -480,8 +481,8 @@ class TACWrapper(gym.Wrapper):
                 obs, info, terminated, truncated = new_obs, new_info, new_term, new_trunc
                 reward = reward + new_reward
             else:
-                obs = _masked_update(obs, new_obs, live)
-                info = _masked_update(info, new_info, live)
+                obs = masked_update(obs, new_obs, live)
+                info = masked_update(info, new_info, live)
                 reward = reward + torch.where(live, new_reward, torch.zeros_like(new_reward))
                 terminated = torch.where(live, new_term, terminated)
                 truncated = torch.where(live, new_trunc, truncated)
@@ -494,16 +495,6 @@ class TACWrapper(gym.Wrapper):
         info["tac_controllers"] = self.controller_names(idx)
         info["tac_action"] = torch.as_tensor(idx, device=self.device)
         return self._augment(obs), reward, terminated, truncated, info
-
-
-def _masked_update(old: Any, new: Any, live: torch.Tensor) -> Any:
-    """``new`` where ``live`` (per env, leading dimension) else ``old``, recursively through dicts."""
-    if isinstance(new, dict):
-        return {k: _masked_update(old[k], v, live) if k in old else v for k, v in new.items()}
-    if isinstance(new, torch.Tensor) and new.dim() >= 1 and new.shape[0] == live.shape[0]:
-        mask = live.view(-1, *([1] * (new.dim() - 1)))
-        return torch.where(mask, new, old)
-    return new
 
 
 class SB3Env(gym.Wrapper):

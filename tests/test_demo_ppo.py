@@ -1,4 +1,4 @@
-"""PPO with a behaviour-cloning term on demonstrations (tac_maniskill.demo_ppo)."""
+"""PPO with a behaviour-cloning term on demonstrations (tac_maniskill.rl.ppo_with_demos)."""
 
 import json
 
@@ -9,7 +9,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from tac_maniskill.demo_ppo import PPOWithDemos, demo_losses, demo_weight, load_demonstrations
+from tac_maniskill.rl.ppo_with_demos import PPOWithDemos, demo_losses, demo_weight, load_demonstrations
 
 import train_ppo
 
@@ -113,7 +113,7 @@ def test_zero_weight_is_plain_ppo():
 
 
 def test_train_ppo_files_demo_runs_apart_checks_and_resumes_them(tmp_path, monkeypatch):
-    from tac_maniskill.training import make_policy_env
+    from tac_maniskill.rl.envs import make_policy_env
 
     env = make_policy_env("TAC-ButtonPress-v1", "tac_manual", split="train")
     n = 30

@@ -319,7 +319,7 @@ def test_shipped_provider_in_env_state_obs():
     import gymnasium as gym
 
     import tac_maniskill  # noqa: F401
-    from tac_maniskill.keypoints_provider import provider_refresh
+    from tac_maniskill.keypoints.provider import provider_refresh
 
     assert default_checkpoint("button").exists(), "the shipped button descriptor checkpoint is missing"
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from tac_maniskill.training import make_policy_env
+from tac_maniskill.rl.envs import make_policy_env
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Observation normalisation inside the policy (tac_maniskill.obs_norm) and train_ppo --normalize."""
+"""Observation normalisation inside the policy (tac_maniskill.rl.obs_norm) and train_ppo --normalize."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from tac_maniskill.obs_norm import RunningObsNorm, obs_normalizers
+from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
 
 
 def test_running_statistics_match_the_whole_batch():

@@ -1,4 +1,4 @@
-"""Gradient diagnostics of a PPO update (tac_maniskill.ppo_diagnostics) on a toy task."""
+"""Gradient diagnostics of a PPO update (tac_maniskill.rl.ppo_diagnostics) on a toy task."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from tac_maniskill.ppo_diagnostics import update_diagnostics
+from tac_maniskill.rl.ppo_diagnostics import update_diagnostics
 
 
 class _Nothing(BaseCallback):

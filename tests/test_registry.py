@@ -11,7 +11,8 @@ from tac_maniskill.envs.button_press import ButtonPressEnv
 from tac_maniskill.envs.door_open import DoorOpenEnv
 from tac_maniskill.keypoints.capture import FAMILIES
 from tac_maniskill.tasks import ENV_IDS, REGISTRY, task, task_by_key
-from tac_maniskill.training import EPISODE_POLICY_STEPS, PAPER_PPO, PRIORITY_LEVELS, PPOSettings
+from tac_maniskill.rl.envs import EPISODE_POLICY_STEPS, PRIORITY_LEVELS
+from tac_maniskill.rl.presets import PAPER_PPO, PPOSettings
 
 BUTTON, BLOCK, DOOR = "TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1"
 

@@ -13,7 +13,7 @@ import tac_maniskill  # noqa: F401
 from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet
 from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
 from tac_maniskill.reinforce.reinforce import ReturnBaseline, log_prob, make_optimizer, reinforce_loss
-from tac_maniskill.training import make_policy_env
+from tac_maniskill.rl.envs import make_policy_env
 
 import evaluate_keypoints
 import report_reinforce

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from tac_maniskill.training import CorruptRunFile, prepare_run_dir, read_run_state, rebuild_run_state
+from tac_maniskill.rl.runs import CorruptRunFile, prepare_run_dir, read_run_state, rebuild_run_state
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]
 import evaluate
 import report
 import train_ppo
-from tac_maniskill.training import rollout_n_steps
+from tac_maniskill.rl.presets import rollout_n_steps
 
 
 def small_args(tmp_path: Path, **kw) -> train_ppo.Args:
@@ -58,11 +58,11 @@ def test_bad_inputs(tmp_path):
 def test_batched_sim_path_trains(tmp_path, monkeypatch):
     """--sim-backend physx_cuda end to end, its batched env run on the CPU simulator (one env)
     because this machine has no GPU: PPO trains on it, checkpoints and evaluates."""
-    import tac_maniskill.training as training
+    import tac_maniskill.rl.envs as rl_envs
 
-    real = training.make_batched_vec_env
+    real = rl_envs.make_batched_vec_env
     monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
-    monkeypatch.setattr(training, "make_batched_vec_env", lambda **kw: real(**{**kw, "sim_backend": "physx_cpu"}))
+    monkeypatch.setattr(rl_envs, "make_batched_vec_env", lambda **kw: real(**{**kw, "sim_backend": "physx_cpu"}))
     out = train_ppo.main(small_args(tmp_path, sim_backend="physx_cuda", num_envs=1))
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and state["timesteps"] == 480 and state["config"]["sim_backend"] == "physx_cuda"
@@ -75,7 +75,7 @@ def test_default_update_is_the_papers_on_any_number_of_processes(tmp_path):
     and config.json records them."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from tac_maniskill.training import env_factory
+    from tac_maniskill.rl.envs import env_factory
 
     for num_envs in (1, 2, 3):
         assert train_ppo.update_sizes(train_ppo.Args(env_id="TAC-BlockTumble-v1", num_envs=num_envs)) == {
@@ -224,7 +224,7 @@ def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
 
 
 def test_method_labels_file_ground_truth_runs_apart():
-    from tac_maniskill.training import method_label, parse_method_label
+    from tac_maniskill.rl.labels import method_label, parse_method_label
 
     assert method_label("tac_keypoints_axes") == "tac_keypoints_axes"
     assert method_label("tac_keypoints_axes", "ground_truth") == "tac_keypoints_axes-ground_truth"
@@ -277,7 +277,7 @@ def test_action_log_records_what_the_simulator_was_asked_and_replays(tmp_path):
     import bench_training
     import numpy as np
 
-    from tac_maniskill.training import make_policy_env
+    from tac_maniskill.rl.envs import make_policy_env
 
     path = tmp_path / "actions.npz"
     env = make_policy_env("TAC-ButtonPress-v1", "tac_manual", split="train", action_log=str(path))

@@ -11,8 +11,9 @@ import pytest
 import torch
 
 import tac_maniskill  # noqa: F401
-from tac_maniskill.training import EPISODE_POLICY_STEPS, make_batched_vec_env, make_policy_env
-from tac_maniskill.vec_env import BatchedHoldAction, BatchedVecEnv
+from tac_maniskill.rl.envs import EPISODE_POLICY_STEPS, make_batched_vec_env, make_policy_env
+from tac_maniskill.rl.hold import BatchedHoldAction
+from tac_maniskill.rl.vec_env import BatchedVecEnv
 
 
 class CountingEnv(gym.Env):

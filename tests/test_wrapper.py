@@ -10,7 +10,7 @@ import torch
 
 import tac_maniskill
 from tac_maniskill.controllers import ee_delta_to_action, tcp_pose_in_base
-from tac_maniskill.keypoints_provider import GroundTruthKeypoints
+from tac_maniskill.keypoints.provider import GroundTruthKeypoints
 from tac_maniskill.wrapper import DEFAULT_ACTION_CONFIG, SB3Env, TACWrapper
 
 

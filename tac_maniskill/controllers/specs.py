@@ -249,7 +249,7 @@ class ControllerSet:
         ground_truth_targets: the targets are the env's ground-truth semantic points whatever
             keypoint provider the wrapper is given (TAC (Manual)).
         default_gripper: gripper target at reset (it persists until a gripper controller acts).
-        refresh: the task's keypoint refresh schedule (see ``keypoints_provider``).
+        refresh: the task's keypoint refresh schedule (see ``keypoints.provider``).
     """
 
     name: str

@@ -11,7 +11,7 @@ descriptor distance at the match is returned as the confidence (smaller is bette
     provider = DescriptorKeypoints()                       # family, checkpoint, reference from the env
     env = TACWrapper(gym.make("TAC-DoorOpen-v1"), keypoints=provider)   # or: points = provider(env.unwrapped, obs)
 
-It follows ``tac_maniskill.keypoints_provider``: ``provider(env, obs) -> (num_envs, K, 3)`` in the
+It follows ``tac_maniskill.keypoints.provider``: ``provider(env, obs) -> (num_envs, K, 3)`` in the
 env's ``keypoint_names`` order, ``refresh = "reset"`` (one image per episode), and
 ``object_axes(env, obs)`` (ground truth by default; ``axes="estimate"`` estimates them from the
 segmented point cloud, see ``tac_maniskill.keypoints.axes``). It reads the camera from ``obs``

@@ -1,0 +1,198 @@
+"""The env a task policy sees, for every method, so training, evaluation and the demo agree.
+
+- ``ee_space``: the task's continuous ``pd_ee_delta_pose`` actions, each held for
+  ``hold_steps`` control steps (the same decision rate as the TAC methods);
+- ``tac_manual``: TACWrapper over the manual controller set, ground-truth keypoints;
+- ``tac_keypoints``: the manual axes with keypoint targets from the given keypoint provider;
+- ``tac_keypoints_axes``: the automatically generated Keypoints+Axes set, keypoint provider.
+
+Episodes last the task's ``episode_policy_steps`` (:mod:`tac_maniskill.tasks`; the paper: 120,
+door 240); at 10 Hz over 20 Hz control that is ``hold_steps`` times as many control steps.
+:func:`make_policy_env` builds one (CPU) env as SB3 expects it, :func:`env_factory` a picklable
+thunk of it for SB3's vector envs, :func:`make_batched_vec_env` many scenes in one batched
+(GPU) env.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+from tac_maniskill.rl.hold import BatchedHoldAction, HoldAction
+from tac_maniskill.tasks import ENV_IDS, REGISTRY
+
+METHODS = ("ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes")
+#: per-task views of the registry (:mod:`tac_maniskill.tasks`)
+EPISODE_POLICY_STEPS = {env_id: t.episode_policy_steps for env_id, t in REGISTRY.items()}
+HOLD_STEPS = 2  #: control steps per policy step (policy 10 Hz, control 20 Hz)
+#: Priority levels L a TAC policy composes per step (why these: :mod:`tac_maniskill.tasks`).
+PRIORITY_LEVELS = {env_id: t.priority_levels for env_id, t in REGISTRY.items()}
+#: Training envs draw a new variation every this many resets (a rebuild costs ~0.1–0.6 s, most
+#: of it ManiSkill's gc.collect, which dominates when a good policy finishes episodes quickly);
+#: every reset still draws a new pose. Evaluation fixes the variation.
+TRAIN_RECONFIGURE_EVERY = 8
+METHOD_CONTROLLERS = {"tac_manual": "manual", "tac_keypoints": "keypoints", "tac_keypoints_axes": "keypoints+axes"}
+#: Methods whose keypoints come from a provider (the paper: descriptor keypoints); tac_manual
+#: always targets the ground-truth semantic points and ee_space uses none.
+KEYPOINT_METHODS = ("tac_keypoints", "tac_keypoints_axes")
+DEFAULT_KEYPOINTS = "descriptor"
+
+
+def check_env_id(env_id: str) -> None:
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env id {env_id!r}; allowed {list(ENV_IDS)}")
+
+
+def check_method(method: str) -> None:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; allowed {list(METHODS)}")
+
+
+def check_keypoints(keypoints: str, what: str = "keypoints") -> None:
+    """A keypoint provider spec a policy env takes (``what`` names the argument in the error)."""
+    if not (keypoints in ("descriptor", "ground_truth") or keypoints.startswith("ground_truth:")):
+        raise ValueError(f"{what}={keypoints!r}: allowed 'descriptor', 'ground_truth' or 'ground_truth:<name>[,<name>...]'")
+
+
+class ActionLog(gym.Wrapper):
+    """Keeps the actions sent to the task env, episode by episode, and writes them to ``path``
+    (``.npz``: ``actions`` (T, A) float32, ``episode_starts`` (E,) indices into ``actions``,
+    ``reset_seeds`` (E,) int64, -1 for an unseeded reset) when closed: what the simulator was
+    asked to do, for ``baselines/bench_training.py`` to replay on the bare task."""
+
+    def __init__(self, env: gym.Env, path):
+        super().__init__(env)
+        self.path = path
+        self.actions: list[np.ndarray] = []
+        self.episode_starts: list[int] = []
+        self.reset_seeds: list[int] = []
+
+    def reset(self, *, seed=None, options=None):
+        self.episode_starts.append(len(self.actions))
+        self.reset_seeds.append(-1 if seed is None else int(seed))
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        a = action.detach().cpu().numpy() if hasattr(action, "detach") else np.asarray(action)
+        self.actions.append(np.asarray(a, dtype=np.float32).reshape(-1))
+        return self.env.step(action)
+
+    def close(self):
+        if self.actions:
+            np.savez(self.path, actions=np.stack(self.actions), episode_starts=np.asarray(self.episode_starts, dtype=np.int64),
+                     reset_seeds=np.asarray(self.reset_seeds, dtype=np.int64))
+        return self.env.close()
+
+
+def _task_kwargs(env_id: str, method: str, split: str, variation: int | None, hold_steps: int, render_mode: str | None,
+                 handle_family: str | None, reward_mode: str) -> dict[str, Any]:
+    """gym.make kwargs of a task env as every method's policy env uses it."""
+    check_env_id(env_id)
+    check_method(method)
+    kwargs: dict[str, Any] = dict(
+        obs_mode="state",
+        control_mode="pd_ee_delta_pose",
+        split=split,
+        variation=variation,
+        reward_mode=reward_mode,
+        max_episode_steps=EPISODE_POLICY_STEPS[env_id] * hold_steps,
+        render_mode=render_mode,
+    )
+    if handle_family is not None:
+        if env_id != "TAC-DoorOpen-v1":
+            raise ValueError(f"handle_family is only for TAC-DoorOpen-v1, not {env_id}")
+        kwargs["handle_family"] = handle_family
+    return kwargs
+
+
+def _tac_env(env: gym.Env, env_id: str, method: str, keypoints: Any, priority_levels: int | None, hold_steps: int):
+    """A TAC method's TACWrapper over ``env`` (tac_manual: ground-truth keypoints)."""
+    from tac_maniskill.wrapper import TACWrapper
+
+    provider = "ground_truth" if method == "tac_manual" else keypoints
+    levels = PRIORITY_LEVELS[env_id] if priority_levels is None else priority_levels
+    return TACWrapper(env, controllers=METHOD_CONTROLLERS[method], keypoints=provider, priority_levels=levels, hold_steps=hold_steps)
+
+
+def make_policy_env(
+    env_id: str,
+    method: str,
+    split: str = "train",
+    variation: int | None = None,
+    keypoints: Any = "ground_truth",
+    hold_steps: int = HOLD_STEPS,
+    priority_levels: int | None = None,
+    render_mode: str | None = None,
+    handle_family: str | None = None,
+    reward_mode: str = "dense",
+    action_log: str | None = None,
+) -> gym.Env:
+    """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method
+    (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`; ``action_log``: an ``.npz``
+    path that receives the simulator-level actions when the env is closed, :class:`ActionLog`)."""
+    kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode)
+    if variation is None:
+        kwargs["reconfiguration_freq"] = TRAIN_RECONFIGURE_EVERY
+    env = gym.make(env_id, **kwargs)
+    if action_log is not None:
+        env = ActionLog(env, action_log)
+    if method == "ee_space":
+        from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+        return HoldAction(CPUGymWrapper(env), hold_steps)
+    from tac_maniskill.wrapper import SB3Env
+
+    return SB3Env(_tac_env(env, env_id, method, keypoints, priority_levels, hold_steps))
+
+
+SIM_BACKENDS = ("physx_cpu", "physx_cuda")
+
+
+def make_batched_vec_env(
+    env_id: str,
+    method: str,
+    num_envs: int,
+    sim_backend: str = "physx_cuda",
+    split: str = "train",
+    keypoints: Any = "ground_truth",
+    hold_steps: int = HOLD_STEPS,
+    priority_levels: int | None = None,
+    reward_mode: str = "dense",
+):
+    """``num_envs`` envs simulated in one batched ManiSkill env (GPU simulation) as an SB3
+    VecEnv (:class:`tac_maniskill.rl.vec_env.BatchedVecEnv`), for one method: the batched counterpart of
+    ``num_envs`` :func:`make_policy_env` processes, in SB3's ``VecMonitor`` (episode returns,
+    lengths and ``success``, as ``env_factory``'s ``Monitor``). Each parallel scene draws its own training
+    variation once, when the env is built (a partial reset cannot rebuild scenes, so there is
+    no reconfiguration); every reset draws a new pose. ``physx_cpu`` allows ``num_envs=1``
+    only (ManiSkill's CPU simulator runs one scene per process)."""
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from tac_maniskill.rl.vec_env import BatchedVecEnv
+
+    if sim_backend not in SIM_BACKENDS:
+        raise ValueError(f"sim_backend={sim_backend!r}; allowed {list(SIM_BACKENDS)}")
+    if num_envs < 1 or (sim_backend == "physx_cpu" and num_envs != 1):
+        raise ValueError(f"num_envs={num_envs}: allowed >= 1 with physx_cuda, 1 with physx_cpu (use make_policy_env processes on a CPU)")
+    kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
+    env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
+    env = BatchedHoldAction(env, hold_steps) if method == "ee_space" else _tac_env(env, env_id, method, keypoints, priority_levels, hold_steps)
+    return VecMonitor(BatchedVecEnv(env), info_keywords=("success",))
+
+
+def env_factory(**kwargs) -> Callable[[], gym.Env]:
+    """A picklable thunk for SB3's vector envs."""
+
+    def thunk():
+        import torch
+        from stable_baselines3.common.monitor import Monitor
+
+        import tac_maniskill  # noqa: F401  (registers the tasks in a subprocess)
+
+        torch.set_num_threads(1)  # one sim per process: intra-op threads only oversubscribe the cores
+
+        return Monitor(make_policy_env(**kwargs), info_keywords=("success",))
+
+    return thunk

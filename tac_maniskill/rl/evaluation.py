@@ -1,0 +1,82 @@
+"""Held-out evaluation of an SB3 policy: episodes on test variations, envs kept between evaluations."""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import gymnasium as gym
+import numpy as np
+
+from tac_maniskill.rl.envs import make_policy_env
+
+
+def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = True, on_step: Callable[[], None] | None = None) -> dict:
+    """One episode of an SB3 ``model`` in a :func:`make_policy_env` env: ``{"return", "success",
+    "steps"}`` (policy steps; success if the task succeeded at any step). ``on_step`` is called
+    after the reset and after every step (e.g. to record a video frame)."""
+    obs, _ = env.reset(seed=seed)
+    if on_step is not None:
+        on_step()
+    done, steps, ret, success = False, 0, 0.0, False
+    while not done:
+        action, _ = model.predict(obs, deterministic=deterministic)
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps += 1
+        ret += float(reward)
+        success = success or bool(np.asarray(info.get("success", False)).item())
+        done = bool(terminated or truncated)
+        if on_step is not None:
+            on_step()
+    return {"return": ret, "success": success, "steps": steps}
+
+
+class EvalEnvs:
+    """Held-out evaluation envs kept alive between evaluations, one per (variation, settings):
+    building a task env (scene, objects, keypoint provider) costs about as much as the episode
+    it then runs, so a training run that evaluates every few thousand steps builds each once.
+    An episode is seeded by its reset, so a kept env replays the episode a new one would."""
+
+    def __init__(self):
+        self._envs: dict[tuple, gym.Env] = {}
+
+    def get(self, **kwargs) -> gym.Env:
+        key = tuple(sorted((k, str(v)) for k, v in kwargs.items()))
+        env = self._envs.get(key)
+        if env is None:
+            env = self._envs[key] = make_policy_env(**kwargs)
+        return env
+
+    def __len__(self) -> int:
+        return len(self._envs)
+
+    def close(self) -> None:
+        for env in self._envs.values():
+            env.close()
+        self._envs.clear()
+
+
+def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_variation: int = 1, seed: int = 0,
+                    deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
+                    video_path=None, progress: bool = False, priority_levels: int | None = None,
+                    envs: EvalEnvs | None = None) -> dict:
+    """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return}]}``.
+    ``envs``: keep the envs there for the next call (default: build each and close it after its episode)."""
+    import imageio
+    from tqdm import tqdm
+
+    results = []
+    frames: list = []
+    items = [(v, e) for v in variations for e in range(episodes_per_variation)]
+    for k, (v, e) in enumerate(tqdm(items, desc=f"eval {env_id} {method}", disable=not progress)):
+        record = video_path is not None and k == 0
+        kwargs = dict(env_id=env_id, method=method, split="test", variation=v, keypoints=keypoints, priority_levels=priority_levels,
+                      render_mode="rgb_array" if record else None, handle_family=handle_family)
+        env = envs.get(**kwargs) if envs is not None and not record else make_policy_env(**kwargs)
+        r = run_policy_episode(env, model, seed + 1000 * e + v, deterministic,
+                               on_step=(lambda env=env: frames.append(np.asarray(env.render()))) if record else None)
+        if envs is None or record:
+            env.close()
+        results.append({"variation": int(v), "episode": e, "success": r["success"], "steps": r["steps"], "return": round(r["return"], 3)})
+    if video_path is not None and frames:
+        imageio.mimsave(video_path, [f[0] if f.ndim == 4 else f for f in frames], fps=10)
+    return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}

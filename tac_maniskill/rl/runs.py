@@ -1,0 +1,87 @@
+"""A training run's folder: made ready (refused, resumed or started over) and its JSON files,
+written atomically and read with errors that name the file and what to do."""
+
+from __future__ import annotations
+
+
+class CorruptRunFile(ValueError):
+    """A run directory's JSON file that cannot be read; the message names it and what to do."""
+
+
+def _read_json_file(path, what: str) -> dict:
+    import json
+    from pathlib import Path
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (ValueError, OSError) as e:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
+        raise CorruptRunFile(f"{path} ({what}) is corrupt: {e}") from None
+    if not isinstance(data, dict):
+        raise CorruptRunFile(f"{path} ({what}) is corrupt: a JSON {type(data).__name__}, not an object")
+    return data
+
+
+def read_run_state(out) -> dict:
+    """A run directory's ``state.json``; a corrupt one is a :class:`CorruptRunFile` that names it and
+    says what to do (``--force``, or, beside a ``train_ppo`` checkpoint, delete it and ``--resume``)."""
+    from pathlib import Path
+
+    out = Path(out)
+    try:
+        return _read_json_file(out / "state.json", "the run's progress")
+    except CorruptRunFile as e:
+        ckpt = out / "checkpoints" / "latest.zip"
+        resume = (f", or, to continue from the last checkpoint {ckpt} (intact), delete {out / 'state.json'} and pass --resume "
+                  f"(the step count comes from the checkpoint, the evaluation history from eval.json)") if ckpt.exists() else ""
+        raise CorruptRunFile(f"{e}; pass --force to delete the run and start over{resume}") from None
+
+
+def rebuild_run_state(out) -> dict:
+    """The state of a ``train_ppo`` run whose ``state.json`` is gone (deleted after it was found
+    corrupt), from what else the run wrote: ``config.json``, the evaluation history
+    ``eval.json`` and ``final.json`` (a finished run). The step count is the checkpoint's
+    (``train_ppo`` records it with the next checkpoint)."""
+    import json
+    from pathlib import Path
+
+    out = Path(out)
+    config = _read_json_file(out / "config.json", "the run's arguments") if (out / "config.json").exists() else {}
+    evals = []
+    if (out / "eval.json").exists():
+        try:
+            evals = json.loads((out / "eval.json").read_text())
+        except ValueError as e:
+            raise CorruptRunFile(f"{out / 'eval.json'} (the evaluation history) is corrupt: {e}; "
+                                 "delete it to resume without the history, or pass --force to start over") from None
+    final = _read_json_file(out / "final.json", "the finished run's summary") if (out / "final.json").exists() else None
+    return {"config": config, "timesteps": int(final.get("env_steps", 0)) if final else 0, "evals": evals, "finished": final is not None}
+
+
+def prepare_run_dir(out, resume: bool, force: bool):
+    """Make a run directory ready: refuse one that already holds a run (finished or not, by its
+    ``state.json``) unless ``resume`` (continue it) or ``force`` (delete and start over); a
+    corrupt ``state.json`` is refused unless ``force`` (:func:`read_run_state`)."""
+    import shutil
+    from pathlib import Path
+
+    out = Path(out)
+    state_path = out / "state.json"
+    if state_path.exists() and not force:
+        status = "finished" if read_run_state(out).get("finished") else "unfinished"
+        if not resume:
+            raise FileExistsError(f"{out} already holds a {status} run; pass --resume to continue it or --force to start over")
+    if force and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def write_json(path, data) -> None:
+    """Write JSON atomically (a temporary file, then a rename): a kill never leaves half a file."""
+    import json
+    from pathlib import Path
+
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    tmp.replace(path)
