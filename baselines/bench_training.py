@@ -14,14 +14,16 @@ For each task and method, in one process:
    those actions: the physics and IK the run asked for, with no policy, wrapper or learner —
    the floor on this machine.
 
-Reported per task and method (JSON ``{env_id: {method: {...}}}``):
+Reported per task and method (JSON ``{env_id: {method: {...}}}``), in this process's CPU
+seconds, which other jobs on the cores do not inflate (the ``wall_*`` twins in wall seconds):
 ``policy_steps_per_s`` — end to end for a run of the task's default budget and evaluation
-schedule (``train_ppo.DEFAULT_BUDGET``, an evaluation every budget / 10 steps), from the measured
-training rate (rollouts + updates + checkpoints) and the measured cost of one evaluation;
-``replay_steps_per_s``; ``ratio`` = the first / the second (goal >= 0.6); ``eval_share`` — the
-evaluations' share of that run's wall time (goal <= 0.10); and the measured parts
-(``measured``). An evaluation of an untrained policy runs every episode to its time limit, so
-``eval_share`` is the share early in a run; a policy that succeeds ends episodes sooner.
+schedule (``train_ppo.DEFAULT_BUDGET``, ``train_ppo.default_eval_every``), from the measured
+training rate (rollouts + updates + checkpoints) and the measured evaluations (the run
+evaluates twice: the first builds the evaluation envs, the second reuses them, as every later
+one does); ``replay_steps_per_s``; ``ratio`` = the first / the second (goal >= 0.6);
+``eval_share`` — the evaluations' share of that run's time (goal <= 0.10); and the measured
+parts (``measured``). An evaluation of an untrained policy runs every episode to its time limit,
+so ``eval_share`` is the share early in a run; a policy that succeeds ends episodes sooner.
 """
 
 from __future__ import annotations
@@ -53,54 +55,62 @@ class Args:
     seed: int = 0
 
 
-def replay(env_id: str, method: str, log_path: Path) -> tuple[float, int]:
-    """Seconds to step the bare task through the recorded actions, and the policy steps they make."""
+def replay(env_id: str, method: str, log_path: Path) -> tuple[float, float, int]:
+    """Wall and CPU seconds to step the bare task through the recorded actions, and the policy
+    steps they make."""
     from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
 
     log = np.load(log_path)
     actions, starts, seeds = log["actions"], list(log["episode_starts"]) + [len(log["actions"])], log["reset_seeds"]
     kwargs = _task_kwargs(env_id, method, "train", None, HOLD_STEPS, None, None, "dense")
     env = CPUGymWrapper(gym.make(env_id, reconfiguration_freq=TRAIN_RECONFIGURE_EVERY, **kwargs))
-    t = time.perf_counter()
+    t, c = time.perf_counter(), time.process_time()
     for k, seed in enumerate(seeds):
         env.reset(seed=None if seed < 0 else int(seed))
         for a in actions[starts[k]:starts[k + 1]]:
             env.step(a)
-    elapsed = time.perf_counter() - t
+    elapsed, cpu = time.perf_counter() - t, time.process_time() - c
     env.close()
-    return elapsed, len(actions) // HOLD_STEPS
+    return elapsed, cpu, len(actions) // HOLD_STEPS
+
+
+def _projection(budget: int, steps: int, train_s: float, first_eval_s: float, later_eval_s: float, n_evals: int) -> tuple[float, float]:
+    """(policy steps/s, evaluation share) of a run of ``budget`` steps with ``n_evals``
+    evaluations: the first builds the evaluation envs, the later ones reuse them."""
+    evals = first_eval_s + (n_evals - 1) * later_eval_s
+    run_s = budget * train_s / steps + evals
+    return budget / run_s, evals / run_s
 
 
 def bench_one(env_id: str, method: str, updates: int, seed: int, work: Path) -> dict:
     steps = PAPER_PPO[env_id].n_steps * PAPER_ROLLOUT_ENVS * updates
     log_path = work / f"{env_id}_{method}.npz"
-    args = train_ppo.Args(env_id=env_id, method=method, seed=seed, total_steps=steps, num_envs=1, run_dir=work, eval_every=steps,
+    # two evaluations, half-way and at the end: the first builds the evaluation envs, the second reuses them
+    args = train_ppo.Args(env_id=env_id, method=method, seed=seed, total_steps=steps, num_envs=1, run_dir=work, eval_every=steps // 2,
                           checkpoint_every=steps, record_actions=log_path, force=True)
     t = time.perf_counter()
     out = train_ppo.main(args)
     wall = time.perf_counter() - t
     state = json.loads((out / "state.json").read_text())
-    timing = state["timing"]
-    replay_s, replay_steps = replay(env_id, method, log_path)
-    train_s = timing["rollout_s"] + timing["update_s"] + timing["checkpoint_s"]
+    timing, evals = state["timing"], state["evals"]
+    replay_s, replay_cpu_s, replay_steps = replay(env_id, method, log_path)
     budget = train_ppo.DEFAULT_BUDGET[env_id]
-    n_evals = train_ppo.DEFAULT_EVALS_PER_RUN
-    run_s = budget * train_s / steps + n_evals * timing["eval_s"]
-    replay_rate = replay_steps / replay_s
-    e2e = budget / run_s
-    return {
-        "policy_steps_per_s": round(e2e, 1),
-        "replay_steps_per_s": round(replay_rate, 1),
-        "ratio": round(e2e / replay_rate, 3),
-        "eval_share": round(n_evals * timing["eval_s"] / run_s, 3),
-        "measured": {
-            "policy_steps": steps, "wall_s": round(wall, 1), "rollout_s": round(timing["rollout_s"], 1),
-            "update_s": round(timing["update_s"], 1), "checkpoint_s": round(timing["checkpoint_s"], 2),
-            "eval_s": round(timing["eval_s"], 1), "eval_episodes": 2 * 15,
-            "training_steps_per_s": round(steps / train_s, 1), "replay_s": round(replay_s, 1), "replay_policy_steps": replay_steps,
-            "rollout_share_of_training": round(timing["rollout_s"] / train_s, 3),
-        },
+    n_evals = budget // train_ppo.default_eval_every(budget)
+    res: dict = {}
+    for clock, suffix in (("wall", "_s"), ("cpu", "_cpu_s")):
+        train_s = sum(timing[f"{phase}{suffix}"] for phase in ("rollout", "update", "checkpoint"))
+        e2e, share = _projection(budget, steps, train_s, evals[0][f"eval{suffix}"], evals[-1][f"eval{suffix}"], n_evals)
+        floor = replay_steps / (replay_s if clock == "wall" else replay_cpu_s)
+        prefix = "" if clock == "cpu" else "wall_"
+        res.update({f"{prefix}policy_steps_per_s": round(e2e, 1), f"{prefix}replay_steps_per_s": round(floor, 1),
+                    f"{prefix}ratio": round(e2e / floor, 3), f"{prefix}eval_share": round(share, 3)})
+    res["measured"] = {
+        "policy_steps": steps, "wall_s": round(wall, 1), "evaluations_in_projection": n_evals,
+        **{k: round(v, 2) for k, v in timing.items()},
+        "eval_s": [e["eval_s"] for e in evals], "eval_cpu_s": [e["eval_cpu_s"] for e in evals], "eval_episodes": 2 * 15,
+        "replay_s": round(replay_s, 1), "replay_cpu_s": round(replay_cpu_s, 1), "replay_policy_steps": replay_steps,
     }
+    return res
 
 
 def main(args: Args) -> dict:
@@ -116,8 +126,8 @@ def main(args: Args) -> dict:
             for method in args.methods:
                 res = bench_one(env_id, method, args.updates, args.seed, Path(tmp))
                 results.setdefault(env_id, {})[method] = res
-                print(f"{env_id} {method}: {res['policy_steps_per_s']} policy steps/s end to end, replay {res['replay_steps_per_s']}/s, "
-                      f"ratio {res['ratio']}, eval share {res['eval_share']}", flush=True)
+                print(f"{env_id} {method}: {res['policy_steps_per_s']} policy steps per CPU s end to end, replay {res['replay_steps_per_s']}, "
+                      f"ratio {res['ratio']} (wall {res['wall_ratio']}), eval share {res['eval_share']}", flush=True)
                 args.out.parent.mkdir(parents=True, exist_ok=True)
                 args.out.write_text(json.dumps(results, indent=2) + "\n")
     return results

@@ -190,11 +190,43 @@ def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> 
                 ours += " (not above random)"
             eff = f"{_steps(s[key])} / {_steps(sm[key]) if sm else '–'}" if s and key in s else "–"
             rows.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {s['env_steps'] if s else '–'} | {paper_s} |")
-        for method, r in random.get(env_id, {}).items():
+        for method, r in sorted(random.get(env_id, {}).items(), key=lambda kv: METHODS.index(kv[0])):
             lines.append(f"| {env_id} | random_{method} | {r['mean']:.3f} | – | ({r['episodes']} episodes) | – | 0 | – |")
     if from_clone:
         lines += ["", "PPO started from a behaviour clone of the privileged scripted plan (`-init`; `-demos`: its demonstrations "
                       "kept in every update), per-process update; steps are PPO steps after the clone:", ""] + header + from_clone
+    return "\n".join(lines) + "\n"
+
+
+def headline_table(summary: dict, threshold: float = 0.8) -> str:
+    """One row per task and method: PPO from scratch with train_ppo's defaults (greedy /
+    sampled, seeds, steps to ``threshold``), the random policy on the same variations, the
+    earlier per-process-update runs, the best PPO row started from a clone of the scripted plan,
+    and the paper's Table I (the README's table)."""
+    key = f"steps_to_{threshold:g}"
+    lines = [f"| task | method | from scratch: greedy / sampled (seeds) | steps to {threshold:g} (sampled) | random policy "
+             "| earlier per-process update: greedy / sampled (seeds) | from a scripted-plan clone + PPO: greedy / sampled (seeds) | paper |",
+             "|---|---|---|---|---|---|---|---|"]
+
+    def cell(s: dict | None) -> str:
+        if not s:
+            return "–"
+        sm = s.get("sampled")
+        return f"{s['mean']:.3f} / {sm['mean']:.3f} ({s['seeds']})" if sm else f"{s['mean']:.3f} / – ({s['seeds']})"
+
+    for env_id in ENV_IDS:
+        rows = summary.get(env_id, {})
+        for method in METHODS:
+            s = rows.get(method)
+            old = next((v for m, v in rows.items() if m.startswith(method + "+minibatch")), None)
+            clones = [v for m, v in rows.items() if m.startswith(method + "-init")]
+            clone = max(clones, key=lambda v: v["mean"], default=None)
+            rnd = rows.get(f"random_{method}")
+            eff = _steps((s.get("sampled") or {}).get(key)) if s else "–"
+            paper = PAPER[env_id].get(method)
+            lines.append(f"| {env_id} | {method} | {cell(s) if s else 'no finished run'} | {eff if s else '–'} | "
+                         f"{rnd['mean']:.3f} | " if rnd else f"| {env_id} | {method} | {cell(s) if s else 'no finished run'} | {eff if s else '–'} | – | ")
+            lines[-1] += f"{cell(old)} | {cell(clone)} | {f'{paper[0]} ({paper[1]})' if paper else '–'} |"
     return "\n".join(lines) + "\n"
 
 
@@ -285,6 +317,7 @@ def main(args: Args) -> dict:
         (args.out / "clones.json").write_text(json.dumps(clones, indent=2) + "\n")
         text += "\n" + clone_table(clones)
     (args.out / "table.md").write_text(text)
+    (args.out / "headline.md").write_text(headline_table(summary, args.threshold))
     plot_curves(runs, args.out, random)
     print(text)
     return summary

@@ -55,8 +55,11 @@ REWARD_NORM_FILE = "reward_norm.pkl"
 
 #: Policy-step budget per task shared by all methods (the registry's ``budget``).
 DEFAULT_BUDGET = {env_id: t.budget for env_id, t in REGISTRY.items()}
-#: Held-out evaluations per run when --eval-every is not given (every budget / this many steps).
+#: Held-out evaluations per run when --eval-every is not given (every budget / this many steps,
+#: but no more often than every DEFAULT_MIN_EVAL_EVERY: an evaluation is 30 episodes, up to
+#: 3600 policy steps (door 7200), which would otherwise be a fifth of a 100k button run).
 DEFAULT_EVALS_PER_RUN = 10
+DEFAULT_MIN_EVAL_EVERY = 25_000
 #: Settings of a run that --resume must not change (a run folder holds one configuration).
 RESUME_FIXED = ("rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef", "learning_rate", "keypoints", "priority_levels")
 
@@ -76,7 +79,7 @@ class Args:
     run_dir: Path = Path("runs")
     checkpoint_every: int = 5_000
     eval_every: Optional[int] = None
-    """policy steps between held-out evaluations; default the budget / 10"""
+    """policy steps between held-out evaluations; default the budget / 10, at least 25k"""
     eval_variations: int = 15
     eval_sampled: bool = True
     """also evaluate with actions sampled from the policy (as in training), not only its most
@@ -150,7 +153,11 @@ def update_sizes(args: Args) -> dict[str, int]:
 
 
 def eval_every(args: Args, total: int) -> int:
-    return args.eval_every if args.eval_every is not None else max(1, total // DEFAULT_EVALS_PER_RUN)
+    return args.eval_every if args.eval_every is not None else default_eval_every(total)
+
+
+def default_eval_every(total: int) -> int:
+    return max(DEFAULT_MIN_EVAL_EVERY, total // DEFAULT_EVALS_PER_RUN)
 
 
 def _validate(args: Args) -> int:
@@ -220,23 +227,31 @@ def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
             self.next_ckpt = (self.num_timesteps // args.checkpoint_every + 1) * args.checkpoint_every
             self.next_eval = (self.num_timesteps // every + 1) * every
             self.timing = state.setdefault("timing", {"rollout_s": 0.0, "update_s": 0.0, "eval_s": 0.0, "checkpoint_s": 0.0})
-            self.mark = time.perf_counter()
+            self.mark, self.mark_cpu = time.perf_counter(), time.process_time()
             if args.init_from is not None and not state["evals"]:  # the starting point of the curve
                 self._timed("eval_s", run_eval, self.model, args, out, state, self.logger, eval_envs)
 
+        # wall time and this process's CPU time by phase (``<phase>_s`` / ``<phase>_cpu_s``): the
+        # CPU time does not count what other processes on the cores took
         def _timed(self, key, fn, *a):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             res = fn(*a)
-            self.timing[key] += time.perf_counter() - t
-            self.excluded += time.perf_counter() - t
+            dt, dc = time.perf_counter() - t, time.process_time() - c
+            self._add(key, dt, dc)
+            self.excluded, self.excluded_cpu = self.excluded + dt, self.excluded_cpu + dc
             return res
 
         def _lap(self, key):
-            now = time.perf_counter()
-            self.timing[key] += now - self.mark - self.excluded
-            self.mark, self.excluded = now, 0.0
+            now, cpu = time.perf_counter(), time.process_time()
+            self._add(key, now - self.mark - self.excluded, cpu - self.mark_cpu - self.excluded_cpu)
+            self.mark, self.mark_cpu, self.excluded, self.excluded_cpu = now, cpu, 0.0, 0.0
 
-        excluded = 0.0
+        def _add(self, key, wall, cpu):
+            self.timing[key] = self.timing.get(key, 0.0) + wall
+            cpu_key = key.replace("_s", "_cpu_s")
+            self.timing[cpu_key] = self.timing.get(cpu_key, 0.0) + cpu
+
+        excluded = excluded_cpu = 0.0
 
         def _on_rollout_start(self):
             self._lap("update_s")
@@ -297,6 +312,7 @@ def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs |
     """Held-out success with the policy's most likely actions (``success_rate``) and, with
     ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded)."""
     kw = dict(keypoints=args.keypoints, seed=args.seed, priority_levels=args.priority_levels, envs=envs)
+    t, c = time.perf_counter(), time.process_time()
     res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), **kw)
     entry = {"env_steps": int(model.num_timesteps), "success_rate": res["success_rate"]}
     logger.record("eval/success_rate", res["success_rate"])
@@ -309,6 +325,7 @@ def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs |
         torch.set_rng_state(rng)  # training's own sampling stream is left as it was
         entry["success_rate_sampled"] = sampled["success_rate"]
         logger.record("eval/success_rate_sampled", sampled["success_rate"])
+    entry["eval_s"], entry["eval_cpu_s"] = round(time.perf_counter() - t, 2), round(time.process_time() - c, 2)
     entry["wall_s"] = round(time.time() - state["start_time"], 1)
     state.setdefault("evals", []).append(entry)
     logger.dump(model.num_timesteps)

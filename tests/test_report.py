@@ -45,3 +45,29 @@ def test_random_rows_and_not_above_random_marks(tmp_path):
     assert "| TAC-BlockTumble-v1 | random_tac_manual | 0.400 |" in text
     assert "| not within budget / not within budget |" in text and "| 50k / 50k |" in text
     assert (tmp_path / "out" / "curves_TAC-BlockTumble-v1.png").stat().st_size > 1000
+
+
+def test_headline_table_puts_each_method_beside_its_floor_and_earlier_runs(tmp_path):
+    runs = tmp_path / "runs"
+    for label, final in (("tac_manual", 0.6), ("tac_manual+minibatch4", 0.4), ("tac_keypoints_axes-init-demos", 0.95)):
+        d = runs / "TAC-BlockTumble-v1" / label / "seed0"
+        d.mkdir(parents=True)
+        (d / "eval.json").write_text(json.dumps(_evals([(0, 0.0, 0.0), (50_000, final, final)])))
+        (d / "state.json").write_text(json.dumps({"finished": True}))
+    rnd = tmp_path / "random" / "TAC-BlockTumble-v1"
+    rnd.mkdir(parents=True)
+    (rnd / "tac_manual.json").write_text(json.dumps({"env_id": "TAC-BlockTumble-v1", "method": "tac_manual", "success_rate": 0.2,
+                                                    "results": [{}] * 15}))
+    report.main(report.Args(run_dir=[runs], out=tmp_path / "out", sampled_dir=None, clone_dir=None, random_dir=tmp_path / "random",
+                            keep_committed=False))
+    text = (tmp_path / "out" / "headline.md").read_text()
+    assert "| TAC-BlockTumble-v1 | tac_manual | 0.600 / 0.600 (1) | not within budget | 0.200 | 0.400 / 0.400 (1) | – | 0.96 (0.03) |" in text
+    assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | no finished run | – | – | – | 0.950 / 0.950 (1) | 0.932 (0.04) |" in text
+    assert len(text.strip().splitlines()) == 2 + 12  # header, rule, 3 tasks x 4 methods
+
+
+def test_default_evaluation_interval():
+    import train_ppo
+
+    assert train_ppo.default_eval_every(500_000) == 50_000 and train_ppo.default_eval_every(1_000_000) == 100_000
+    assert train_ppo.default_eval_every(100_000) == 25_000  # a button run: 4 evaluations, not 10

@@ -291,7 +291,7 @@ def test_action_log_records_what_the_simulator_was_asked_and_replays(tmp_path):
     log = np.load(path)
     assert log["actions"].shape == (12, 7) and log["episode_starts"].tolist() == [0, 8] and log["reset_seeds"].tolist() == [3, -1]
     assert np.abs(log["actions"]).max() <= 1.0
-    seconds, policy_steps = bench_training.replay("TAC-ButtonPress-v1", "tac_manual", path)
-    assert policy_steps == 6 and seconds > 0
+    seconds, cpu_seconds, policy_steps = bench_training.replay("TAC-ButtonPress-v1", "tac_manual", path)
+    assert policy_steps == 6 and seconds > 0 and cpu_seconds > 0
     with pytest.raises(ValueError, match="--record-actions needs one CPU env process"):
         train_ppo.main(small_args(tmp_path, record_actions=path, num_envs=2))
