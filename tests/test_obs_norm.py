@@ -1,4 +1,4 @@
-"""Observation normalisation inside the policy (tac_maniskill.rl.obs_norm) and train_ppo --normalize."""
+"""Observation normalisation inside the policy (tac_maniskill.rl.obs_norm) and train_ppo's --obs-norm running (the default)."""
 
 from __future__ import annotations
 

@@ -15,8 +15,8 @@ def method_label(method: str, keypoints: str = DEFAULT_KEYPOINTS, env_id: str | 
     when a keypoint method uses another provider than the default (e.g.
     ``tac_keypoints_axes-ground_truth``), ``-L<n>`` when a TAC method composes another number
     of priority levels than the task's default (:data:`PRIORITY_LEVELS`), ``-mb<n>`` when PPO
-    took minibatches of n samples instead of the paper's split (``train_ppo --minibatch-size``), ``-norm`` when
-    PPO normalised observations and rewards (``train_ppo --normalize``), ``-init`` when PPO
+    took minibatches of n samples instead of the paper's split (``train_ppo --minibatch-size``), ``-norm`` for the
+    runs of the former ``train_ppo --normalize`` (observations and rewards normalised, now the default), ``-init`` when PPO
     started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone) and
     ``-demos`` when each PPO update was followed by behaviour cloning on demonstrations
     (``train_ppo --demos``, :mod:`tac_maniskill.rl.ppo_with_demos`); ``+<tag>`` last, a free name for what

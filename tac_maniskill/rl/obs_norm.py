@@ -7,7 +7,7 @@ each feature with running statistics and clips to ``±clip``, like gymnasium's
 ``NormalizeObservation``, but its statistics are buffers of the policy, so they are saved in
 the SB3 ``.zip`` and every loaded policy (``evaluate.py``, the demo, the frozen policy of the
 REINFORCE trainer) normalises exactly as in training, with no separate statistics file.
-``train_ppo --normalize`` updates them between PPO updates (:meth:`RunningObsNorm.update`).
+``train_ppo --obs-norm running`` (the default) updates them between PPO updates (:meth:`RunningObsNorm.update`).
 """
 
 from __future__ import annotations
