@@ -29,7 +29,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from tac_maniskill import assets as A
 from tac_maniskill.assets import variations as V
