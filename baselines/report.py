@@ -222,11 +222,11 @@ def headline_table(summary: dict, threshold: float = 0.8) -> str:
             clones = [v for m, v in rows.items() if m.startswith(method + "-init")]
             clone = max(clones, key=lambda v: v["mean"], default=None)
             rnd = rows.get(f"random_{method}")
-            eff = _steps((s.get("sampled") or {}).get(key)) if s else "–"
             paper = PAPER[env_id].get(method)
-            lines.append(f"| {env_id} | {method} | {cell(s) if s else 'no finished run'} | {eff if s else '–'} | "
-                         f"{rnd['mean']:.3f} | " if rnd else f"| {env_id} | {method} | {cell(s) if s else 'no finished run'} | {eff if s else '–'} | – | ")
-            lines[-1] += f"{cell(old)} | {cell(clone)} | {f'{paper[0]} ({paper[1]})' if paper else '–'} |"
+            scratch, eff = (cell(s), _steps((s.get("sampled") or {}).get(key))) if s else ("no finished run", "–")
+            cells = [env_id, method, scratch, eff, f"{rnd['mean']:.3f}" if rnd else "–", cell(old), cell(clone),
+                     f"{paper[0]} ({paper[1]})" if paper else "–"]
+            lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
