@@ -464,10 +464,10 @@ def _train(args: Args) -> Path:
     save_checkpoint(model, out, state)
     model.save(out / "final.zip")
     if not state["evals"] or state["evals"][-1]["env_steps"] != model.num_timesteps:
-        t = time.perf_counter()
         run_eval(model, args, out, state, model.logger, eval_envs)
-        state.setdefault("timing", {}).setdefault("eval_s", 0.0)
-        state["timing"]["eval_s"] += time.perf_counter() - t
+        timing, entry = state.setdefault("timing", {}), state["evals"][-1]
+        for key in ("eval_s", "eval_cpu_s"):
+            timing[key] = timing.get(key, 0.0) + entry[key]
     eval_envs.close()
     state["finished"] = True
     state["env_id"], state["method"], state["seed"] = args.env_id, args.method, args.seed
