@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from tac_maniskill.rl.envs import METHODS, check_env_id, check_method
+from tac_maniskill.rl.envs import KEYPOINT_METHODS, METHODS, check_env_id, check_method
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.tasks import ENV_IDS
 
@@ -60,7 +60,7 @@ def evaluate_random(env_id: str, method: str, variations: int = 15, episodes_per
     env = make_policy_env(env_id, method, split="test", variation=0, keypoints="ground_truth")
     policy = UniformPolicy(env.action_space, seed)
     env.close()
-    kp = keypoints if method in ("tac_keypoints", "tac_keypoints_axes") else "ground_truth"
+    kp = keypoints if method in KEYPOINT_METHODS else "ground_truth"
     res = evaluate_policy(policy, env_id, method, range(variations), episodes_per_variation, seed=seed, keypoints=kp, progress=True)
     return {"env_id": env_id, "method": method, "policy": "uniform random", "keypoints": kp, "seed": seed, **res}
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from gymnasium import spaces
 
 __all__ = ["update_diagnostics", "UpdateDiagnostics"]
 
@@ -38,7 +39,7 @@ def update_diagnostics(model, n_minibatches: int = 4) -> dict[str, float]:
     for k, data in enumerate(buf.get(model.batch_size)):
         if k >= n_minibatches:
             break
-        actions = data.actions.long().flatten() if model.action_space.__class__.__name__ == "Discrete" else data.actions
+        actions = data.actions.long().flatten() if isinstance(model.action_space, spaces.Discrete) else data.actions
         values, log_prob, entropy = policy.evaluate_actions(data.observations, actions)
         adv = data.advantages
         if model.normalize_advantage and len(adv) > 1:
