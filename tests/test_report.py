@@ -3,13 +3,22 @@
 from __future__ import annotations
 
 import json
-
+from pathlib import Path
 
 import report
 
 
 def _evals(points):
     return [{"env_steps": s, "success_rate": g, "success_rate_sampled": p} for s, g, p in points]
+
+
+def _finished_runs(runs: Path, finals: dict[str, float]) -> None:
+    """One finished block run per label, its held-out success 0 at the start and ``final`` at 50k."""
+    for label, final in finals.items():
+        d = runs / "TAC-BlockTumble-v1" / label / "seed0"
+        d.mkdir(parents=True)
+        (d / "eval.json").write_text(json.dumps(_evals([(0, 0.0, 0.0), (50_000, final, final)])))
+        (d / "state.json").write_text(json.dumps({"finished": True}))
 
 
 def test_steps_to_threshold_is_where_the_mean_over_seeds_first_reaches_it():
@@ -24,11 +33,7 @@ def test_steps_to_threshold_is_where_the_mean_over_seeds_first_reaches_it():
 
 def test_random_rows_and_not_above_random_marks(tmp_path):
     runs = tmp_path / "runs"
-    for method, final in (("tac_manual", 0.2), ("tac_keypoints_axes", 0.9)):
-        d = runs / "TAC-BlockTumble-v1" / method / "seed0"
-        d.mkdir(parents=True)
-        (d / "eval.json").write_text(json.dumps(_evals([(0, 0.0, 0.0), (50_000, final, final)])))
-        (d / "state.json").write_text(json.dumps({"finished": True}))
+    _finished_runs(runs, {"tac_manual": 0.2, "tac_keypoints_axes": 0.9})
     rnd = tmp_path / "random" / "TAC-BlockTumble-v1"
     rnd.mkdir(parents=True)
     for method, rate in (("tac_manual", 0.4), ("tac_keypoints_axes", 0.2667)):
@@ -49,11 +54,7 @@ def test_random_rows_and_not_above_random_marks(tmp_path):
 
 def test_headline_table_puts_each_method_beside_its_floor_and_earlier_runs(tmp_path):
     runs = tmp_path / "runs"
-    for label, final in (("tac_manual", 0.6), ("tac_manual+minibatch4", 0.4), ("tac_keypoints_axes-init-demos", 0.95)):
-        d = runs / "TAC-BlockTumble-v1" / label / "seed0"
-        d.mkdir(parents=True)
-        (d / "eval.json").write_text(json.dumps(_evals([(0, 0.0, 0.0), (50_000, final, final)])))
-        (d / "state.json").write_text(json.dumps({"finished": True}))
+    _finished_runs(runs, {"tac_manual": 0.6, "tac_manual+minibatch4": 0.4, "tac_keypoints_axes-init-demos": 0.95})
     rnd = tmp_path / "random" / "TAC-BlockTumble-v1"
     rnd.mkdir(parents=True)
     (rnd / "tac_manual.json").write_text(json.dumps({"env_id": "TAC-BlockTumble-v1", "method": "tac_manual", "success_rate": 0.2,
