@@ -10,10 +10,17 @@ when not the task's default). Before any rollout the policy's observation and ac
 checked against the env's; a mismatch is an error naming the task and method the checkpoint
 fits. Writes JSON with ``env_id``, ``method``, ``seed``, ``success_rate`` and per-variation
 results; ``--video`` writes an MP4 of the first episode.
+
+``--variation-group`` picks the task's group of held-out variations (button and block:
+``default`` or ``varied``; the door: ``simple``, ``complex``, ``config_a``, ``config_b``,
+``varied``, which ``--handle-family`` also names), e.g.::
+
+    python baselines/evaluate.py --env-id TAC-BlockTumble-v1 --checkpoint C --variation-group varied --out F.json
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +31,7 @@ import tyro
 from tac_maniskill.rl.checkpoints import check_policy_spaces, find_checkpoint_metadata, metadata_files
 from tac_maniskill.rl.envs import KEYPOINT_METHODS, METHODS, check_env_id, check_keypoints, check_method
 from tac_maniskill.rl.evaluation import evaluate_policy
+from tac_maniskill.tasks import task
 
 
 @dataclass
@@ -41,6 +49,11 @@ class Args:
     priority_levels: Optional[int] = None
     """TAC priority levels the policy composes; defaults to the checkpoint's (else the task's default)"""
     handle_family: Optional[str] = None
+    """door only: the handle family, i.e. the door's variation group (simple, the default, complex,
+    config_a, config_b, varied); the same as --variation-group"""
+    variation_group: Optional[str] = None
+    """the task's group of held-out variations: button and block default (the default) or varied;
+    the door as --handle-family"""
     seed: int = 0
     video: Optional[Path] = None
     deterministic: bool = True
@@ -48,8 +61,44 @@ class Args:
     from it as in training"""
 
 
+def variation_group(env_id: str, handle_family: Optional[str], group: Optional[str]) -> Optional[str]:
+    """The variation group ``--handle-family`` / ``--variation-group`` name for ``env_id`` (None:
+    the task's default); ValueError naming the allowed groups for an unknown one."""
+    from tac_maniskill.assets.variations import TASK_GROUPS
+
+    t = task(env_id)
+    if handle_family is not None:
+        if t.task != "door_open":
+            raise ValueError(f"--handle-family {handle_family!r} is for TAC-DoorOpen-v1, not {env_id}: "
+                             f"pass --variation-group (allowed {list(TASK_GROUPS[t.task])})")
+        if group is not None and group != handle_family:
+            raise ValueError(f"--handle-family {handle_family!r} and --variation-group {group!r} name different groups; give one")
+        group = handle_family
+    if group is not None and group not in TASK_GROUPS[t.task]:
+        raise ValueError(f"variation group {group!r} for {env_id}: allowed {list(TASK_GROUPS[t.task])}")
+    return group
+
+
+@contextlib.contextmanager
+def env_default_kwargs(env_id: str, **kwargs):
+    """Make ``gym.make(env_id)`` default to ``kwargs`` (in this process, while the block runs):
+    how the policy envs, which set only the door's ``handle_family``, get another variation
+    group of the button or the block."""
+    import gymnasium as gym
+
+    spec = gym.spec(env_id)
+    saved = dict(spec.kwargs)
+    spec.kwargs.update(kwargs)
+    try:
+        yield
+    finally:
+        spec.kwargs.clear()
+        spec.kwargs.update(saved)
+
+
 def main(args: Args) -> dict:
     check_env_id(args.env_id)
+    group = variation_group(args.env_id, args.handle_family, args.variation_group)
     if not args.checkpoint.exists():
         raise FileNotFoundError(f"checkpoint {args.checkpoint} does not exist")
     if args.method is not None:
@@ -90,11 +139,15 @@ def main(args: Args) -> dict:
         import torch
 
         torch.manual_seed(args.seed)  # sampled actions: the same seed gives the same episodes
-    res = evaluate_policy(model, args.env_id, method, range(args.variations), args.episodes_per_variation, seed=args.seed,
-                          deterministic=args.deterministic, keypoints=keypoints, priority_levels=levels,
-                          handle_family=args.handle_family, video_path=args.video, progress=True)
+    door = task(args.env_id).task == "door_open"
+    groups = contextlib.nullcontext() if door or group is None else env_default_kwargs(args.env_id, variation_group=group)
+    with groups:
+        res = evaluate_policy(model, args.env_id, method, range(args.variations), args.episodes_per_variation, seed=args.seed,
+                              deterministic=args.deterministic, keypoints=keypoints, priority_levels=levels,
+                              handle_family=group if door else None, video_path=args.video, progress=True)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
-           "handle_family": args.handle_family, "keypoints": keypoints, "deterministic": args.deterministic, **res}
+           "handle_family": group if door else None, "variation_group": group or task(args.env_id).default_group,
+           "keypoints": keypoints, "deterministic": args.deterministic, **res}
     print(f"{args.env_id} {method} ({'deterministic' if args.deterministic else 'sampled'} actions): "
           f"success {res['success_rate']:.3f} over {len(res['results'])} episodes")
     if args.out is not None:

@@ -98,3 +98,44 @@ def test_policy_that_does_not_fit_the_env_is_refused_before_any_rollout(policies
                                          r"it fits TAC-ButtonPress-v1 tac_manual or tac_keypoints with priority_levels=1"):
         evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="ee_space"))
 
+
+
+def test_variation_group_of_button_and_block_reaches_the_policy_envs(policies, monkeypatch):
+    """--variation-group varied: the policy envs evaluate_policy builds hold the varied group's
+    test variations (the button's and block's envs take it as a gym.make default), and the
+    registry's defaults are back afterwards."""
+    import gymnasium as gym
+
+    from tac_maniskill.assets.variations import load_variations
+
+    seen = {}
+
+    def record(model, env_id, method, variations, episodes, **kw):
+        env = make_policy_env(env_id, method, split="test", variation=0)
+        seen.update(group=env.unwrapped.variation_group, spec=env.unwrapped.specs[0], handle_family=kw["handle_family"])
+        env.close()
+        return {"success_rate": 0.0, "results": []}
+
+    monkeypatch.setattr(evaluate, "evaluate_policy", record)
+    res = evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="tac_manual",
+                                      variation_group="varied", variations=1, episodes_per_variation=1))
+    assert seen["group"] == "varied" and seen["spec"] == load_variations("button_press", "test", "varied")[0]
+    assert seen["handle_family"] is None and res["variation_group"] == "varied"
+    assert "variation_group" not in gym.spec("TAC-ButtonPress-v1").kwargs
+    evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="tac_manual",
+                                variations=1, episodes_per_variation=1))
+    assert seen["group"] == "default"
+
+
+def test_unknown_variation_group_names_the_allowed_ones(policies, monkeypatch):
+    _no_rollout(monkeypatch)
+    with pytest.raises(ValueError, match=r"variation group 'curved' for TAC-BlockTumble-v1: allowed \['default', 'varied'\]"):
+        evaluate.main(evaluate.Args(env_id="TAC-BlockTumble-v1", checkpoint=policies["bare"], method="tac_manual", variation_group="curved"))
+    with pytest.raises(ValueError, match=r"variation group 'twisted' for TAC-DoorOpen-v1: allowed \['simple', 'complex', 'config_a', "
+                                         r"'config_b', 'varied'\]"):
+        evaluate.main(evaluate.Args(env_id="TAC-DoorOpen-v1", checkpoint=policies["door_as_button"], handle_family="twisted"))
+    with pytest.raises(ValueError, match=r"--handle-family 'varied' is for TAC-DoorOpen-v1, not TAC-ButtonPress-v1: pass --variation-group"):
+        evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="tac_manual", handle_family="varied"))
+    with pytest.raises(ValueError, match="name different groups"):
+        evaluate.main(evaluate.Args(env_id="TAC-DoorOpen-v1", checkpoint=policies["door_as_button"], handle_family="varied",
+                                    variation_group="simple"))
