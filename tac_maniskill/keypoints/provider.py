@@ -35,7 +35,7 @@ __all__ = [
 ]
 
 REFRESH_MODES = ("reset", "policy_step", "control_step")
-PROVIDER_NAMES = ("ground_truth", "descriptor", "ground_truth:<name>[,<name>...]")
+PROVIDER_NAMES = ("ground_truth", "descriptor", "ground_truth:<name>[,<name>...]", "jittered:<name>")
 """Keypoint providers by name (``TACWrapper(keypoints=...)``)."""
 """Keypoint refresh schedules, coarsest first: once per episode (at reset), after every policy
 step, after every control step."""
@@ -94,7 +94,9 @@ ProviderLike = Union[str, Callable[[Any, Any], torch.Tensor]]
 
 def resolve_provider(provider: ProviderLike) -> Callable[[Any, Any], torch.Tensor]:
     """``"ground_truth"`` -> :class:`GroundTruthKeypoints`; ``"ground_truth:a,b"`` -> the same,
-    restricted to the named semantic points in that order; ``"descriptor"`` -> a
+    restricted to the named semantic points in that order; ``"jittered:handle_top"`` -> a
+    :class:`~tac_maniskill.keypoints.jitter.JitteredHandleKeypoint` (the door's point moved along
+    the lever once per episode); ``"descriptor"`` -> a
     :class:`~tac_maniskill.keypoints.DescriptorKeypoints` with the family's shipped checkpoint and
     reference (family from the env at the first call); a callable is returned unchanged."""
     if isinstance(provider, str):
@@ -105,6 +107,10 @@ def resolve_provider(provider: ProviderLike) -> Callable[[Any, Any], torch.Tenso
             if not names:
                 raise ValueError(f"keypoint provider {provider!r}: name at least one semantic point after 'ground_truth:'")
             return GroundTruthKeypoints(names)
+        if provider.startswith("jittered:"):
+            from tac_maniskill.keypoints.jitter import JitteredHandleKeypoint
+
+            return JitteredHandleKeypoint(provider.split(":", 1)[1])
         if provider == "descriptor":
             from tac_maniskill.keypoints.descriptor_provider import DescriptorKeypoints
 
