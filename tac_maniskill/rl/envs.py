@@ -52,8 +52,8 @@ def check_method(method: str) -> None:
 
 def check_keypoints(keypoints: str, what: str = "keypoints") -> None:
     """A keypoint provider spec a policy env takes (``what`` names the argument in the error)."""
-    if not (keypoints in ("descriptor", "ground_truth") or keypoints.startswith("ground_truth:")):
-        raise ValueError(f"{what}={keypoints!r}: allowed 'descriptor', 'ground_truth' or 'ground_truth:<name>[,<name>...]'")
+    if not (keypoints in ("descriptor", "ground_truth") or keypoints.startswith(("ground_truth:", "jittered:"))):
+        raise ValueError(f"{what}={keypoints!r}: allowed 'descriptor', 'ground_truth', 'ground_truth:<name>[,<name>...]' or 'jittered:<name>'")
 
 
 class ActionLog(gym.Wrapper):
