@@ -20,7 +20,7 @@ from typing import Any, Callable
 import gymnasium as gym
 import numpy as np
 
-from tac_maniskill.rl.hold import BatchedHoldAction, HoldAction
+from tac_maniskill.rl.hold import HoldAction
 from tac_maniskill.tasks import ENV_IDS, REGISTRY
 
 METHODS = ("ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes")
@@ -178,7 +178,7 @@ def make_batched_vec_env(
         raise ValueError(f"num_envs={num_envs}: allowed >= 1 with physx_cuda, 1 with physx_cpu (use make_policy_env processes on a CPU)")
     kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
     env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
-    env = BatchedHoldAction(env, hold_steps) if method == "ee_space" else _tac_env(env, env_id, method, keypoints, priority_levels, hold_steps)
+    env = HoldAction(env, hold_steps) if method == "ee_space" else _tac_env(env, env_id, method, keypoints, priority_levels, hold_steps)
     return VecMonitor(BatchedVecEnv(env), info_keywords=("success",))
 
 

@@ -3,7 +3,7 @@
 On a CPU machine each env runs in its own process (:func:`tac_maniskill.rl.envs.env_factory` + SB3's
 ``SubprocVecEnv``); with ``sim_backend="physx_cuda"`` one ManiSkill env simulates ``num_envs``
 scenes at once and returns batched torch tensors. ``BatchedVecEnv`` turns such an env (bare,
-wrapped in ``TACWrapper``, or in :class:`~tac_maniskill.rl.hold.BatchedHoldAction` for ``ee_space``) into what SB3's PPO
+wrapped in ``TACWrapper``, or in :class:`~tac_maniskill.hold.HoldAction` for ``ee_space``) into what SB3's PPO
 expects: numpy observations / rewards / dones, and automatic resets of the envs whose episode
 ended (a partial ``reset(options={"env_idx": ...})``), with each finished episode's last
 observation in ``info["terminal_observation"]`` and ``info["success"]`` every step. Episode
