@@ -103,7 +103,7 @@ class _View:
         self.tcp = p[0]
         self.R = R[0]
         self.keypoints = env.targets.keypoints[0]
-        self.axes = env.targets.axes[0, 3:]  # rows x_obj, y_obj, z_obj
+        self.axes = env.targets.object_axes[0].T.contiguous()  # x_obj, y_obj, z_obj as rows: base frame -> object coordinates
         self.contact = float(env.unwrapped.ee_contact_force()[0].norm())  # N
         self.gripper_speed = float(env.unwrapped.agent.robot.get_qvel()[0, -2:].sum().abs())  # m/s, how fast the finger gap changes
         self.info = info

@@ -239,8 +239,13 @@ def test_gripper_controllers_set_a_persistent_target():
     door = keypoints_axes_set("door_open")
     idx = np.array([door.indices(["gripper(close)", "gripper(open)"]), door.indices(["pos(err)@kp0", "gripper(open)"])])
     plan = ControllerPlan(door.controllers, idx, "cpu")
-    command = torch.zeros(2, 1)
-    plan.apply_gripper(command)
+    previous = torch.zeros(2, 1)
+    command = plan.gripper_command(previous)
     # env 0: the higher-priority gripper controller wins; env 1: its only gripper controller
     assert command[:, 0].tolist() == [GRIPPER_CLOSED, GRIPPER_OPEN]
+    assert previous.abs().max() == 0  # returned, not written into the previous target
+    # a plan without gripper controllers keeps the previous target
+    keep = ControllerPlan(door.controllers, np.array([door.indices(["pos(err)@kp0", "none"])]), "cpu")
+    held = command[:1]
+    assert keep.gripper_command(held) is held
     assert not plan.needs_force and plan.needs_targets

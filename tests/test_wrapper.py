@@ -416,7 +416,7 @@ def test_reset_only_keypoints_follow_the_object_when_tracking():
     u.block.set_pose(Pose.create_from_pq(p=p0 + torch.tensor([0.05, 0.0, 0.05]), q=quaternion_multiply(q0, tilt)))
     env.step(env.controllers.indices(["force(x_obj)@kp7", "none"]))
     torch.testing.assert_close(env.targets.keypoints, u.semantic_keypoints() + to_base, atol=5e-3, rtol=0)
-    torch.testing.assert_close(env.targets.axes[:, 3:], u.object_axes().transpose(1, 2), atol=1e-3, rtol=0)
+    torch.testing.assert_close(env.targets.object_axes, u.object_axes(), atol=1e-3, rtol=0)  # columns, as the env's
     env.close()
     # tracking off: the targets stay where they were found
     still = TACWrapper(_make("TAC-BlockTumble-v1"), "keypoints+axes", keypoints=once, priority_levels=2, track_object=False)

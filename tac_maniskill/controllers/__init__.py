@@ -1,5 +1,11 @@
 """Object-centric task-axes controllers (paper section IV) and their conversion to
-ManiSkill ``pd_ee_delta_pose`` actions."""
+ManiSkill ``pd_ee_delta_pose`` actions.
+
+``math``: the laws as pure batched functions; ``specs``: controllers and sets as data;
+``sets``: the paper's sets; ``laws``: one class per law, picked through a table; ``plan``: what
+the laws read and their composition over priority levels; ``choice``: the policy's discrete
+action over a set; ``frames``: the robot base frame; ``action``: ``pd_ee_delta_pose`` actions.
+"""
 
 from tac_maniskill.controllers.action import (
     GRIPPER_CLOSED,
@@ -7,8 +13,11 @@ from tac_maniskill.controllers.action import (
     MANISKILL_ROTATION_SIGN,
     EEActionConfig,
     ee_delta_to_action,
-    tcp_pose_in_base,
 )
+from tac_maniskill.controllers.choice import ControllerChoice
+from tac_maniskill.controllers.frames import RobotFrame, tcp_pose_in_base
+from tac_maniskill.controllers.laws import LAWS, Law, law_for
+from tac_maniskill.controllers.plan import ControllerPlan, EEState, Targets, candidate_axes
 from tac_maniskill.controllers.sets import (
     SET_KINDS,
     TASKS,
@@ -17,17 +26,14 @@ from tac_maniskill.controllers.sets import (
     keypoints_set,
     manual_set,
     named_controllers,
+    resolve_controllers,
 )
 from tac_maniskill.controllers.specs import (
     Axis,
-    ControllerPlan,
     ControllerSet,
     ControllerSpec,
-    EEState,
     Gains,
     Kind,
-    Targets,
-    candidate_axes,
 )
 from tac_maniskill.controllers.math import (
     any_perpendicular,
@@ -36,6 +42,7 @@ from tac_maniskill.controllers.math import (
     curl_attractor,
     euler_angles_to_matrix,
     force_admittance,
+    force_attractor,
     matrix_to_axis_angle,
     matrix_to_euler_angles,
     matrix_to_quaternion,
@@ -58,6 +65,12 @@ __all__ = [
     "keypoints_set",
     "manual_set",
     "named_controllers",
+    "resolve_controllers",
+    "ControllerChoice",
+    "RobotFrame",
+    "LAWS",
+    "Law",
+    "law_for",
     "Axis",
     "ControllerPlan",
     "ControllerSet",
@@ -79,6 +92,7 @@ __all__ = [
     "curl_attractor",
     "euler_angles_to_matrix",
     "force_admittance",
+    "force_attractor",
     "matrix_to_axis_angle",
     "matrix_to_euler_angles",
     "matrix_to_quaternion",

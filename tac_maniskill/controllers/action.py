@@ -27,11 +27,7 @@ from typing import Optional, Union
 
 import torch
 
-from tac_maniskill.controllers.math import (
-    matrix_to_euler_angles,
-    quaternion_to_matrix,
-    rotvec_to_matrix,
-)
+from tac_maniskill.controllers.math import matrix_to_euler_angles, rotvec_to_matrix
 
 __all__ = [
     "MANISKILL_ROTATION_SIGN",
@@ -39,7 +35,6 @@ __all__ = [
     "GRIPPER_CLOSED",
     "EEActionConfig",
     "ee_delta_to_action",
-    "tcp_pose_in_base",
 ]
 
 MANISKILL_ROTATION_SIGN = -1.0
@@ -136,11 +131,10 @@ def ee_delta_to_action(
     return torch.cat([pos_action.float(), rot_action.float(), grip], dim=-1)
 
 
-def tcp_pose_in_base(agent) -> tuple[torch.Tensor, torch.Tensor]:
-    """The TCP position (B, 3, metres) and rotation matrix (B, 3, 3) in the robot base frame.
+def __getattr__(name):
+    # deprecated location (one release): the robot-frame helpers are in controllers.frames
+    if name == "tcp_pose_in_base":
+        from tac_maniskill.controllers.frames import tcp_pose_in_base
 
-    ``agent`` is a ManiSkill agent (``env.unwrapped.agent``); its ``tcp.pose`` is in the
-    world frame, the controllers work in the frame of ``agent.robot.root``.
-    """
-    pose = agent.robot.root.pose.inv() * agent.tcp.pose
-    return pose.p, quaternion_to_matrix(pose.q)
+        return tcp_pose_in_base
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -40,6 +40,7 @@ __all__ = [
     "position_attractor",
     "curl_attractor",
     "force_admittance",
+    "force_attractor",
     "rotation_alignment",
     "null_space_compose",
     "axis_angle_to_matrix",
@@ -269,6 +270,42 @@ def force_admittance(
     integral = integral * (i_clip / norm.clamp_min(i_clip))
     delta = _batch_scalar(k_f, f_c) * error + _batch_scalar(k_i, f_c) * axis * _dot(axis, integral)
     return delta, axis, integral
+
+
+def force_attractor(
+    x_c: torch.Tensor,
+    x_d: torch.Tensor,
+    f_c: torch.Tensor,
+    f_d: Scalar,
+    u: torch.Tensor,
+    k_f: Scalar,
+    band: Scalar,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Force attractor: :func:`force_admittance` toward the target force ``f·u`` with
+
+        f = f_d · clip(uᵀ(x_d − x_c) / band, −1, 1)
+
+    i.e. ``f_d`` along ±u *toward the plane through x_d normal to u*, fading linearly to zero
+    within ``band`` of it (no chatter at the plane). In free space the EE moves to that plane at
+    up to ``k_f·f_d`` per step; in contact it pushes with up to ``f_d``.
+
+    Args:
+        x_c: (B, 3) EE position, metres, base frame.
+        x_d: (B, 3) a point of the target plane (the keypoint), metres, base frame.
+        f_c: (B, 3) force the EE exerts, newtons, base frame (see :func:`force_admittance`).
+        f_d: largest target force, newtons (float or (B,)).
+        u: (B, 3) unit force axis (the plane's normal; its sign does not matter).
+        k_f: admittance gain, metres per newton per control step (float or (B,)).
+        band: distance over which the target force ramps from ``f_d`` to zero, metres
+            (float, (B,) or (B, 1)).
+
+    Returns:
+        ``(δx, u)``: (B, 3) translation in metres and the (B, 3) unit axis used.
+    """
+    distance = ((x_d - x_c) * u).sum(-1, keepdim=True)
+    magnitude = _batch_scalar(f_d, x_c) * (distance / _batch_scalar(band, x_c)).clamp(-1.0, 1.0)
+    delta, axis, _ = force_admittance(f_c, magnitude, u, k_f)
+    return delta, axis
 
 
 def rotation_alignment(

@@ -46,7 +46,7 @@ with inferred keypoints), so with the ground-truth provider the two coincide.
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Union
 
 from tac_maniskill.controllers.action import GRIPPER_CLOSED, GRIPPER_OPEN
 from tac_maniskill.controllers.specs import (
@@ -71,6 +71,7 @@ __all__ = [
     "keypoints_axes_set",
     "controller_set",
     "named_controllers",
+    "resolve_controllers",
 ]
 
 TASKS = TASK_KEYS
@@ -251,3 +252,41 @@ def named_controllers(task: str, num_keypoints: Optional[int] = None) -> dict[st
         for c in s:
             out.setdefault(c.name, c)
     return out
+
+
+ControllersArg = Union[str, ControllerSet, Sequence[Union[str, ControllerSpec]]]
+
+
+def resolve_controllers(controllers: ControllersArg, task: str, num_keypoints: int) -> ControllerSet:
+    """The set ``TACWrapper(controllers=...)`` names for ``task`` with ``num_keypoints`` keypoints:
+    a set kind ("manual", "keypoints", "keypoints+axes"), a :class:`ControllerSet` (for this
+    task), or a list of controller names (from the task's sets, :func:`named_controllers`)
+    and/or :class:`ControllerSpec`; a list makes a "custom" set with the task's default gripper
+    and keypoint refresh. Anything else is a ValueError listing what is allowed."""
+    if isinstance(controllers, ControllerSet):
+        if controllers.task != task:
+            raise ValueError(f"the controller set is for {controllers.task!r}, the env is {task!r}")
+        return controllers
+    if isinstance(controllers, str):
+        if controllers not in SET_KINDS:
+            raise ValueError(f"unknown controller set {controllers!r}; allowed {list(SET_KINDS)}, a ControllerSet or a list of names")
+        return controller_set(controllers, task, num_keypoints if controllers == "keypoints+axes" else None)
+    if not isinstance(controllers, (list, tuple)):
+        raise ValueError(
+            f"controllers={controllers!r}: allowed {', '.join(map(repr, SET_KINDS))}, a ControllerSet or a list of "
+            "controller names (from the task's sets) and/or ControllerSpecs"
+        )
+    items = list(controllers)
+    if not items:
+        raise ValueError("controllers: an empty list; give at least one controller")
+    valid = named_controllers(task, num_keypoints)
+    specs = []
+    for item in items:
+        if isinstance(item, ControllerSpec):
+            specs.append(item)
+        elif isinstance(item, str) and item in valid:
+            specs.append(valid[item])
+        else:
+            raise ValueError(f"unknown controller {item!r} for {task}; valid names: {list(valid)}")
+    default = controller_set("keypoints+axes", task, num_keypoints)
+    return ControllerSet("custom", task, tuple(specs), num_keypoints, default_gripper=default.default_gripper, refresh=default.refresh)

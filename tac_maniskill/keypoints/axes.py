@@ -24,6 +24,7 @@ import math
 
 import torch
 
+from tac_maniskill.controllers.plan import candidate_axes  # noqa: F401  (the one table of world and object axes, columns)
 from tac_maniskill.keypoints.geometry import depth_to_world_points
 
 __all__ = [
@@ -42,11 +43,6 @@ AXES_METHODS = ("pca", "gravity_pca", "gravity_minrect")
 def world_axes(num_envs: int, device=None) -> torch.Tensor:
     """(num_envs, 3, 3) identity: the world x, y, z axes as columns."""
     return torch.eye(3, device=device).expand(num_envs, 3, 3).clone()
-
-
-def candidate_axes(object_axes: torch.Tensor) -> torch.Tensor:
-    """World axes and object axes together: (num_envs, 3, 6) columns [world x y z, object 0 1 2]."""
-    return torch.cat([world_axes(len(object_axes), object_axes.device), object_axes], dim=2)
 
 
 def _signed_permutations() -> list[torch.Tensor]:
