@@ -77,7 +77,7 @@ def policy_rollout(model, meta: dict, env_id: str, variation: int, seed: int, vi
 
         torch.manual_seed(seed + variation)
     r = run_policy_episode(env, model, seed + variation, deterministic, on_step=(lambda: frames.append(_frame(env))) if video is not None else None)
-    provider = env.env.provider
+    provider = env.tac.provider
     sample = None
     if getattr(provider, "last", None) is not None and getattr(provider, "last_images", None) is not None:
         sample = {"variation": variation, "rgb": provider.last_images["rgb"][0].cpu().numpy(),

@@ -128,7 +128,7 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, variations, desc:
     for v in tqdm(list(variations), desc=desc):
         env = make_policy_env(args.env_id, METHOD, split="train", variation=v, keypoints=keypoints, priority_levels=levels)
         steps: list = []
-        r = run_episode(env.env, script, seed=args.seed + v, record=steps, actor=actor)
+        r = run_episode(env.tac, script, seed=args.seed + v, record=steps, actor=actor)
         env.close()
         records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]})
         if not (r["success"] or keep_failures):
