@@ -13,6 +13,7 @@ from tac_maniskill.controllers import (
     ee_delta_to_action,
     euler_angles_to_matrix,
     force_admittance,
+    force_attractor,
     null_space_compose,
     null_space_projector,
     position_attractor,
@@ -215,6 +216,39 @@ def test_force_law_integral_accumulates_and_is_clipped():
         )
     torch.testing.assert_close(state, torch.tensor([[0.0, 0.0, 10.0]]))
     torch.testing.assert_close(dx, torch.tensor([[0.0, 0.0, 0.01]]))
+
+
+@pytest.mark.parametrize("batch", BATCHES)
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_force_attractor_pushes_toward_the_plane_and_fades_within_the_band(batch, dtype):
+    u = _unit(batch, dtype, 11)
+    x_d = _rand(batch, dtype, 12, 0.3)
+    free = torch.zeros(batch, 3, dtype=dtype)
+    k_f, f_d, band = 1e-3, 5.0, 0.02
+    far = x_d - 0.1 * u  # 10 cm before the plane: the full force, toward the plane (+u)
+    dx, axis = force_attractor(far, x_d, free, f_d, u, k_f, band)
+    torch.testing.assert_close(axis, u)
+    torch.testing.assert_close(dx, k_f * f_d * u)
+    beyond = x_d + 0.1 * u  # behind it: back toward the plane, the axis sign does not matter
+    dx_back, _ = force_attractor(beyond, x_d, free, f_d, -u, k_f, band)
+    torch.testing.assert_close(dx_back, -k_f * f_d * u)
+    near = x_d - 0.25 * band * u  # inside the band: a quarter of the force
+    dx_near, _ = force_attractor(near, x_d, free, f_d, u, k_f, band)
+    torch.testing.assert_close(dx_near, 0.25 * k_f * f_d * u, atol=_tol(dtype), rtol=1e-4)
+    sideways = x_d + 0.05 * torch.linalg.cross(u, _unit(batch, dtype, 13), dim=-1)  # in the plane: no force, no motion
+    dx_in, _ = force_attractor(sideways, x_d, free, f_d, u, k_f, band)
+    assert dx_in.abs().max() < 10 * _tol(dtype)
+    # per-env gains as (B,) tensors give what each env's scalars give
+    f_each = torch.linspace(1.0, 5.0, batch, dtype=dtype)
+    band_each = torch.linspace(0.01, 0.05, batch, dtype=dtype)
+    dx_each, _ = force_attractor(near, x_d, free, f_each, u, k_f, band_each)
+    for b in range(batch):
+        one, _ = force_attractor(near[b : b + 1], x_d[b : b + 1], free[b : b + 1], float(f_each[b]), u[b : b + 1], k_f, float(band_each[b]))
+        torch.testing.assert_close(dx_each[b : b + 1], one)
+    # in contact: the admittance of the saturated target force
+    f_c = _rand(batch, dtype, 14, 3.0)
+    dx_c, _ = force_attractor(far, x_d, f_c, f_d, u, k_f, band)
+    torch.testing.assert_close(dx_c, force_admittance(f_c, f_d, u, k_f)[0])
 
 
 # ----------------------------------------------------------------------------- rotation

@@ -246,7 +246,9 @@ def test_gripper_target_persists_until_changed():
     names = env.controllers
     width = lambda: float(env.unwrapped.agent.robot.get_qpos()[0, -2:].sum())  # noqa: E731
     assert width() > 0.07  # open at reset (the door set's default)
+    opened = env.gripper
     env.step(names.indices(["gripper(close)", "none"]))
+    assert opened.tolist() == [[1.0]] and env.gripper.tolist() == [[-1.0]]  # the plan's target replaces the old one
     for _ in range(3):
         env.step(names.indices(["rot(z_ee->-z_obj)", "none"]))
     assert width() < 0.01
@@ -261,7 +263,9 @@ def test_gripper_target_persists_until_changed():
 def test_sb3_check_env_passes(levels):
     from stable_baselines3.common.env_checker import check_env
 
-    env = SB3Env(TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes", priority_levels=levels))
+    tac = TACWrapper(_make("TAC-DoorOpen-v1"), "keypoints+axes", priority_levels=levels)
+    env = SB3Env(tac)
+    assert env.tac is tac and env.tac.provider is tac.target_source.provider  # no reach-through env.env
     check_env(env, warn=True)
     obs, info = env.reset(seed=0)
     assert obs.dtype == np.float32 and obs.shape == env.observation_space.shape
