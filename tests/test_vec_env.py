@@ -1,4 +1,4 @@
-"""The batched-env path of training (GPU simulation): BatchedHoldAction and BatchedVecEnv (in
+"""The batched-env path of training (GPU simulation): HoldAction over a batch and BatchedVecEnv (in
 SB3's VecMonitor, as training uses it) on a toy batched env with several envs (auto-resets,
 terminal observations, episode returns), and
 make_batched_vec_env on ManiSkill's CPU simulator (one env: what this machine can run)."""
@@ -12,7 +12,7 @@ import torch
 
 import tac_maniskill  # noqa: F401
 from tac_maniskill.rl.envs import EPISODE_POLICY_STEPS, make_batched_vec_env, make_policy_env
-from tac_maniskill.rl.hold import BatchedHoldAction
+from tac_maniskill.rl.hold import HoldAction
 from tac_maniskill.rl.vec_env import BatchedVecEnv
 
 
@@ -46,7 +46,7 @@ class CountingEnv(gym.Env):
 
 
 def test_hold_sums_rewards_and_freezes_finished_envs():
-    env = BatchedHoldAction(CountingEnv((3, 5, 8)), hold_steps=2)
+    env = HoldAction(CountingEnv((3, 5, 8)), hold_steps=2)
     env.reset()
     env.step(torch.ones(3, 1))  # t = 2
     obs, reward, term, trunc, info = env.step(torch.ones(3, 1))  # env 0 ends at t = 3, during the hold
@@ -54,14 +54,14 @@ def test_hold_sums_rewards_and_freezes_finished_envs():
     assert obs[:, 0].tolist() == [3.0, 4.0, 4.0] and term.tolist() == [True, False, False]
     assert info["success"].tolist() == [True, False, False]
     with pytest.raises(ValueError, match="hold_steps"):
-        BatchedHoldAction(CountingEnv(), hold_steps=0)
+        HoldAction(CountingEnv(), hold_steps=0)
 
 
 def test_vec_env_resets_finished_envs_and_reports_their_episodes():
     from stable_baselines3.common.vec_env import VecMonitor
 
     base = CountingEnv((3, 5, 8))
-    venv = VecMonitor(BatchedVecEnv(BatchedHoldAction(base, hold_steps=1)), info_keywords=("success",))
+    venv = VecMonitor(BatchedVecEnv(HoldAction(base, hold_steps=1)), info_keywords=("success",))
     venv.seed(7)
     obs = venv.reset()
     assert obs.shape == (3, 2) and obs.dtype == np.float32
