@@ -11,10 +11,13 @@ task's 128×128 policy camera at each reset and samples the keypoint's superpixe
 runs the episode with that target; the return trains ψθ by REINFORCE with a baseline (paper
 V-B, appendix C: Adam lr 1e-3, ×0.3 at iterations 200 and 1000, 24 episodes per iteration).
 Training episodes use the family's train split; every ``--eval-every`` iterations the greedy
-keypoint (most likely cell) is evaluated on the held-out test variations.
+keypoint (most likely cell) is evaluated on the held-out test variations. The episodes run on
+``--workers`` processes, each ψθ forward pass at reset is also the one its gradient comes from,
+and a training episode that stops making progress ends early (``--stall-patience``; see
+``tac_maniskill.reinforce.rollouts``); ``baselines/bench_reinforce.py`` times an iteration.
 
 Writes under ``<run-dir>/<env id>[-<family>]/seed<k>/``: ``checkpoints/latest.pt`` (ψθ,
-optimiser, schedule, baseline, RNG; every ``--checkpoint-every`` iterations, atomically),
+optimiser, schedule, baseline; every ``--checkpoint-every`` iterations, atomically),
 ``state.json`` (per-iteration mean return and sampled success, evaluations, wall time),
 ``tb/`` (TensorBoard), ``final.pt`` + ``final.json`` when done, and PNGs: ``curve.png``
 (success vs iteration) and ``keypoints.png`` (the greedy keypoint and ψθ's heat map on test
@@ -42,17 +45,17 @@ from tac_maniskill.reinforce.keypoint_net import KeypointNet
 from tac_maniskill.reinforce.learned_provider import LearnedKeypoints, image_to_input, masked_logits
 from tac_maniskill.reinforce.reinforce import (
     BASELINES,
+    gradient_from_sums,
     PAPER_EPISODES_PER_ITERATION,
     PAPER_LR,
     PAPER_LR_DECAY,
     PAPER_MILESTONES,
     ReturnBaseline,
     make_optimizer,
-    reinforce_loss,
 )
+from tac_maniskill.reinforce.rollouts import EpisodeSpec, RolloutPool, StallStop, policy_episode, set_flat_grad
 from tac_maniskill.rl.checkpoints import checkpoint_metadata
 from tac_maniskill.rl.envs import make_policy_env
-from tac_maniskill.rl.evaluation import run_policy_episode
 from tac_maniskill.rl.runs import prepare_run_dir, write_json
 from tac_maniskill.tasks import ENV_IDS
 
@@ -80,9 +83,15 @@ class Args:
     """iterations between held-out evaluations (greedy keypoint, one episode per test variation)"""
     eval_variations: int = 15
     checkpoint_every: int = 1
+    workers: int = 2
+    """rollout worker processes (0: episodes in this process)"""
+    stall_patience: int = 40
+    """end a training episode after this many policy steps without progress (0: never)"""
+    stall_min_gain: float = 0.2
+    """progress: the task's shaping potential beating its best by this much (reward units)"""
     run_dir: Path = Path("runs/reinforce")
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
     resume: bool = False
     force: bool = False
 
@@ -124,19 +133,56 @@ def _validate(args: Args) -> None:
         raise ValueError(f"episodes_per_iteration={args.episodes_per_iteration} must be >= 2")
     if args.baseline not in BASELINES:
         raise ValueError(f"baseline={args.baseline!r}: allowed {list(BASELINES)}")
+    if args.workers < 0 or args.stall_patience < 0:
+        raise ValueError(f"workers={args.workers}, stall_patience={args.stall_patience}: allowed >= 0")
+    if args.stall_patience and args.stall_min_gain <= 0:
+        raise ValueError(f"stall_min_gain={args.stall_min_gain}: must be > 0")
+
+
+def stall_rule(args: Args) -> Optional[StallStop]:
+    return StallStop(args.stall_patience, args.stall_min_gain) if args.stall_patience else None
+
+
+def make_pool(args: Args) -> RolloutPool:
+    return RolloutPool(args.workers, threads=args.threads, env_id=args.env_id, policy=str(args.policy), handle_family=args.handle_family,
+                       object_cells=args.object_cells, sampled_actions=args.sampled_actions, stall=stall_rule(args))
+
+
+def iteration_specs(args: Args, it: int) -> list[EpisodeSpec]:
+    """The training episodes of iteration ``it``: reset seeds as before, and one seed per
+    episode for ψθ's draw (so a resumed run draws what the uninterrupted one would)."""
+    return [EpisodeSpec(seed=args.seed * 1_000_003 + it * 1000 + e, sample_seed=(args.seed * 1_000_003 + it) * 1000 + e)
+            for e in range(args.episodes_per_iteration)]
+
+
+def train_iteration(args: Args, pool: RolloutPool, net: KeypointNet, opt, sched, baseline: ReturnBaseline, it: int) -> dict:
+    """One REINFORCE step from ``args.episodes_per_iteration`` episodes; the history entry."""
+    t0 = time.perf_counter()
+    res = pool.run(net, iteration_specs(args, it), mode="sample", grad=True)
+    t_roll = time.perf_counter() - t0
+    episodes = res.episodes
+    returns = torch.tensor([e["return"] for e in episodes], dtype=torch.float64)
+    a, c = baseline.affine(returns)
+    n = len(episodes)
+    grad = gradient_from_sums(torch.as_tensor(res.sum_rg), torch.as_tensor(res.sum_g), n, a, c)
+    params = list(net.parameters())
+    set_flat_grad(params, grad)
+    opt.step()
+    sched.step()
+    logp = torch.tensor([e["logp"] for e in episodes], dtype=torch.float64)
+    loss = float(-((a * returns - c) * logp).mean())
+    entry = {"iteration": it + 1, "mean_return": round(float(returns.mean()), 3), "success": float(np.mean([e["success"] for e in episodes])),
+             "on_object": float(np.mean([e["on_object"] for e in episodes])), "loss": round(loss, 5), "lr": opt.param_groups[0]["lr"],
+             "steps": int(sum(e["steps"] for e in episodes)), "seconds": round(time.perf_counter() - t0, 2), "rollout_wall_s": round(t_roll, 2),
+             "worker_s": {k: round(v, 2) for k, v in res.seconds.items()}}
+    if args.stall_patience:
+        entry["stopped"] = int(sum(e.get("stopped_at") is not None for e in episodes))
+    return entry
 
 
 def make_env(args: Args, provider: LearnedKeypoints, split: str, variation: int | None = None):
     return make_policy_env(args.env_id, "tac_keypoints_axes", split=split, variation=variation, keypoints=provider,
                            handle_family=args.handle_family)
-
-
-def policy_episode(env, policy, seed: int, sampled: bool) -> dict:
-    """One episode of the frozen policy: greedy actions, or actions sampled from a torch
-    stream seeded with the episode's seed (the same seed replays the same episode)."""
-    if sampled:
-        torch.manual_seed(seed)
-    return run_policy_episode(env, policy, seed, deterministic=not sampled)
 
 
 def run_episode(env, policy, provider: LearnedKeypoints, seed: int, sampled: bool = False) -> dict:
@@ -164,11 +210,21 @@ def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int 
     return out
 
 
-def save_checkpoint(path: Path, net, opt, sched, baseline: ReturnBaseline, gen: torch.Generator, iteration: int) -> None:
+def evaluate_pool(args: Args, pool: RolloutPool, net: KeypointNet, variations, seed: int = 0) -> dict:
+    """:func:`evaluate_greedy` on the rollout workers (the same episodes: fresh env, greedy
+    keypoint, seed ``seed + v``), without the images."""
+    specs = [EpisodeSpec(seed=seed + int(v), sample_seed=0, split="test", variation=int(v)) for v in variations]
+    res = pool.run(net, specs, mode="greedy", grad=False)
+    results = [{"variation": e["variation"], "success": e["success"], "return": round(e["return"], 3), "steps": e["steps"],
+                "cell": e["cell"], "on_object": e["on_object"], "point": e["point"]} for e in res.episodes]
+    return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
+
+
+def save_checkpoint(path: Path, net, opt, sched, baseline: ReturnBaseline, iteration: int) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "baseline": baseline.state_dict(),
-                "generator": gen.get_state(), "iteration": iteration, "num_keypoints": net.num_keypoints}, tmp)
+                "iteration": iteration, "num_keypoints": net.num_keypoints}, tmp)
     tmp.replace(path)
 
 
@@ -235,7 +291,6 @@ def main(args: Args) -> Path:
     net = KeypointNet(num_keypoints=1)
     opt, sched = make_optimizer(net, args.lr, args.milestones, args.lr_decay)
     baseline = ReturnBaseline(args.baseline)
-    gen = torch.Generator().manual_seed(args.seed)
     ckpt = out / "checkpoints" / "latest.pt"
     if args.resume and ckpt.exists():
         state = json.loads(state_path.read_text())
@@ -247,7 +302,6 @@ def main(args: Args) -> Path:
         opt.load_state_dict(c["opt"])
         sched.load_state_dict(c["sched"])
         baseline.load_state_dict(c["baseline"])
-        gen.set_state(c["generator"])
         start = c["iteration"]
         # the history may run ahead of the checkpoint after a kill: keep what the checkpoint saw
         state["history"] = [h for h in state["history"] if h["iteration"] <= start]
@@ -261,49 +315,35 @@ def main(args: Args) -> Path:
     from torch.utils.tensorboard import SummaryWriter
 
     writer = SummaryWriter(str(out / "tb"))
-    provider = LearnedKeypoints(net, mode="sample", generator=gen, object_cells=args.object_cells)
-    env = make_env(args, provider, split="train")
-    if env.action_space != policy.action_space or env.observation_space.shape != policy.observation_space.shape:
+    probe = make_env(args, LearnedKeypoints(net, mode="greedy", object_cells=args.object_cells), split="train", variation=0)
+    if probe.action_space != policy.action_space or probe.observation_space.shape != policy.observation_space.shape:
         raise ValueError(f"policy {args.policy} acts in {policy.action_space} on observations {policy.observation_space.shape}; "
-                         f"this env gives {env.action_space} and {env.observation_space.shape}")
+                         f"this env gives {probe.action_space} and {probe.observation_space.shape}")
+    probe.close()
     title = f"{args.env_id} {args.handle_family or ''} seed {args.seed}"
     t_start = time.time() - state["wall_s"]
+    pool = make_pool(args)
     bar = tqdm(range(start, args.iterations), initial=start, total=args.iterations, desc=f"REINFORCE {title}")
-    for it in bar:
-        net.eval()
-        episodes = [run_episode(env, policy, provider, seed=args.seed * 1_000_003 + it * 1000 + e, sampled=args.sampled_actions)
-                    for e in range(args.episodes_per_iteration)]
-        returns = torch.tensor([e["return"] for e in episodes], dtype=torch.float32)
-        rgb = torch.cat([e["sample"].rgb for e in episodes])
-        cells = torch.cat([e["sample"].cells for e in episodes])
-        allowed = torch.cat([e["sample"].allowed for e in episodes]) if args.object_cells else None
-        net.train()
-        loss = reinforce_loss(masked_logits(net(image_to_input(rgb)), allowed), cells, returns, baseline(returns))
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-        success = float(np.mean([e["success"] for e in episodes]))
-        on_object = float(torch.cat([e["sample"].on_object for e in episodes]).float().mean())
-        entry = {"iteration": it + 1, "mean_return": round(float(returns.mean()), 3), "success": success,
-                 "on_object": on_object, "loss": round(loss.item(), 5), "lr": opt.param_groups[0]["lr"]}
-        state["history"].append(entry)
-        for k in ("mean_return", "success", "on_object", "loss", "lr"):
-            writer.add_scalar(f"train/{k}", entry[k], it + 1)
-        bar.set_postfix(ret=entry["mean_return"], succ=success)
-        if (it + 1) % args.eval_every == 0 or it + 1 == args.iterations:
-            net.eval()
-            res = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed)
-            state["evals"].append({"iteration": it + 1, "success_rate": res["success_rate"], "wall_s": round(time.time() - t_start, 1)})
-            writer.add_scalar("eval/success_rate", res["success_rate"], it + 1)
-        state["iteration"] = it + 1
-        state["wall_s"] = round(time.time() - t_start, 1)
-        if (it + 1) % args.checkpoint_every == 0 or it + 1 == args.iterations:
-            save_checkpoint(ckpt, net, opt, sched, baseline, gen, it + 1)
-            write_json(state_path, state)
-            plot_curve(state, out / "curve.png", title)
+    try:
+        for it in bar:
+            entry = train_iteration(args, pool, net, opt, sched, baseline, it)
+            state["history"].append(entry)
+            for k in ("mean_return", "success", "on_object", "loss", "lr", "seconds", "steps"):
+                writer.add_scalar(f"train/{k}", entry[k], it + 1)
+            bar.set_postfix(ret=entry["mean_return"], succ=entry["success"], s=entry["seconds"])
+            if (it + 1) % args.eval_every == 0 or it + 1 == args.iterations:
+                res = evaluate_pool(args, pool, net, range(args.eval_variations), seed=args.seed)
+                state["evals"].append({"iteration": it + 1, "success_rate": res["success_rate"], "wall_s": round(time.time() - t_start, 1)})
+                writer.add_scalar("eval/success_rate", res["success_rate"], it + 1)
+            state["iteration"] = it + 1
+            state["wall_s"] = round(time.time() - t_start, 1)
+            if (it + 1) % args.checkpoint_every == 0 or it + 1 == args.iterations:
+                save_checkpoint(ckpt, net, opt, sched, baseline, it + 1)
+                write_json(state_path, state)
+                plot_curve(state, out / "curve.png", title)
+    finally:
+        pool.close()
     bar.close()
-    env.close()
     writer.close()
     net.eval()
     final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)

@@ -102,7 +102,7 @@ def test_learned_provider_lifts_the_chosen_cell_onto_the_object():
 def single_keypoint_policy(tmp_path_factory):
     """A (barely trained) single-keypoint block policy: enough to drive the REINFORCE loop."""
     run_dir = tmp_path_factory.mktemp("ppo")
-    out = train_ppo.main(train_ppo.Args(env_id="TAC-BlockTumble-v1", method="tac_keypoints_axes", keypoints="ground_truth:top_center_2",
+    out = train_ppo.main(train_ppo.Args.for_task(env_id="TAC-BlockTumble-v1", method="tac_keypoints_axes", keypoints="ground_truth:top_center_2",
                                         total_steps=120, num_envs=1, run_dir=run_dir, checkpoint_every=120, eval_every=120,
                                         eval_variations=1, rollout_envs=1))
     return out / "final.zip"
@@ -123,23 +123,23 @@ def test_trainer_refuses_bad_input(tmp_path, single_keypoint_policy):
 
 def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=tmp_path, episodes_per_iteration=2,
-              eval_every=2, eval_variations=1, threads=1)
+              eval_every=2, eval_variations=1, threads=1, workers=0)
     # a run stopped after one iteration (as if killed) ...
     with pytest.raises(KeyboardInterrupt):
-        real = T.run_episode
+        real = T.train_iteration
         calls = {"n": 0}
 
         def stop_after_one_iteration(*a, **k):
             calls["n"] += 1
-            if calls["n"] > 2:
+            if calls["n"] > 1:
                 raise KeyboardInterrupt
             return real(*a, **k)
 
-        T.run_episode = stop_after_one_iteration
+        T.train_iteration = stop_after_one_iteration
         try:
             T.main(T.Args(iterations=2, **kw))
         finally:
-            T.run_episode = real
+            T.train_iteration = real
     out = T.run_path(T.Args(**kw))
     state = json.loads((out / "state.json").read_text())
     assert state["iteration"] == 1 and not state["finished"] and len(state["history"]) == 1

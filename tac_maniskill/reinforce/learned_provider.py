@@ -18,6 +18,7 @@ trainer can recompute ``log πθ(cell | image)`` with gradients in one batch aft
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import torch
@@ -104,11 +105,17 @@ class LearnedKeypoints:
         self.generator = generator
         self.object_cells = object_cells
         self.last: KeypointSample | None = None
+        #: with ``keep_graph``: the last call's masked logits (B, K, 1024), with their graph
+        self.keep_graph = False
+        self.last_logits: torch.Tensor | None = None
+        self.seconds = 0.0  #: time spent in calls (rendering, ψθ), s; reset it to time a span
 
     @torch.no_grad()
     def choose(self, rgb: torch.Tensor, allowed: torch.Tensor | None = None) -> torch.Tensor:
         """Cells (B, K) for (B, 128, 128, 3) uint8 images (only ``allowed`` (B, 1024) cells if given)."""
-        logits = masked_logits(self.net(image_to_input(rgb)), allowed)  # (B, K, 1024)
+        return self._pick(masked_logits(self.net(image_to_input(rgb)), allowed))  # (B, K, 1024) logits
+
+    def _pick(self, logits: torch.Tensor) -> torch.Tensor:
         if self.mode == "greedy":
             return logits.argmax(-1)
         probs = logits.softmax(-1)
@@ -116,6 +123,7 @@ class LearnedKeypoints:
         return torch.multinomial(probs.reshape(b * k, n), 1, generator=self.generator).reshape(b, k)
 
     def __call__(self, env, obs=None) -> torch.Tensor:
+        t0 = time.perf_counter()
         cam = render_camera(env, self.camera, links=KEYPOINT_LINKS.get(getattr(env, "TASK", None)))
         rgb = cam["rgb"].cpu()
         if rgb.shape[1:3] != (GRID * 4, GRID * 4):
@@ -123,12 +131,17 @@ class LearnedKeypoints:
         points, valid = world_points_image(cam["depth"].cpu(), cam["K"].cpu(), cam["E"].cpu())
         mask = cam["mask"].cpu()
         allowed = object_cells_of(valid & mask) if self.object_cells else None
-        cells = self.choose(rgb, allowed) if allowed is not None else self.choose(rgb)
+        if self.keep_graph:  # this forward pass is also the one the REINFORCE gradient flows through
+            self.last_logits = masked_logits(self.net(image_to_input(rgb)), allowed)
+            cells = self._pick(self.last_logits.detach())
+        else:
+            cells = self.choose(rgb, allowed) if allowed is not None else self.choose(rgb)
         targets, ok = superpixel_points(points, valid & mask, cells)
         if not ok.all():
             anything, _ = superpixel_points(points, valid, cells)  # the cell's own surface, object or not
             targets = torch.where(ok[..., None], targets, anything)
         self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask, allowed=allowed)
+        self.seconds += time.perf_counter() - t0
         return targets.to(env.device)
 
     def __repr__(self) -> str:

@@ -25,7 +25,7 @@ PAPER_MILESTONES = (200, 1000)
 PAPER_LR_DECAY = 0.3
 PAPER_EPISODES_PER_ITERATION = 24
 
-__all__ = ["BASELINES", "reinforce_loss", "ReturnBaseline", "make_optimizer", "log_prob"]
+__all__ = ["BASELINES", "reinforce_loss", "ReturnBaseline", "make_optimizer", "log_prob", "gradient_from_sums"]
 
 
 def log_prob(logits: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
@@ -58,17 +58,24 @@ class ReturnBaseline:
         self.value: float | None = None
 
     def __call__(self, returns: torch.Tensor) -> torch.Tensor:
+        a, c = self.affine(returns)
+        return returns - (a * returns - c)
+
+    def affine(self, returns: torch.Tensor) -> tuple[float, float]:
+        """(a, c) with the advantages ``A_n = R_n − b_n = a R_n − c`` for the iteration's
+        returns (B,) (every kind here is affine in them); advances the moving average like a
+        call does. With per-episode gradients g_n of log πθ, Σ A_n g_n = a Σ R_n g_n − c Σ g_n."""
         n = returns.shape[0]
         mean = float(returns.mean())
         if self.kind == "none":
-            return torch.zeros_like(returns)
-        if self.kind == "batch":
+            return 1.0, 0.0
+        if self.kind == "batch":  # b_n = (S − R_n) / (n − 1)
             if n < 2:
                 raise ValueError("the batch baseline needs at least 2 episodes per iteration")
-            return (returns.sum() - returns) / (n - 1)
+            return n / (n - 1), float(returns.sum()) / (n - 1)
         b = mean if self.value is None else self.value
         self.value = mean if self.value is None else self.beta * self.value + (1 - self.beta) * mean
-        return torch.full_like(returns, b)
+        return 1.0, b
 
     def state_dict(self) -> dict:
         return {"kind": self.kind, "beta": self.beta, "value": self.value}
@@ -82,3 +89,9 @@ def make_optimizer(net: KeypointNet, lr: float = PAPER_LR, milestones=PAPER_MILE
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=list(milestones), gamma=decay)
     return opt, sched
+
+
+def gradient_from_sums(sum_rg: torch.Tensor, sum_g: torch.Tensor, n: int, a: float, c: float) -> torch.Tensor:
+    """∇θ of :func:`reinforce_loss` from the sums Σ R_n g_n and Σ g_n of N episodes' gradients
+    g_n = ∇θ log πθ(c_n | image_n), for advantages ``a R_n − c`` (:meth:`ReturnBaseline.affine`)."""
+    return -(a * sum_rg - c * sum_g) / n
