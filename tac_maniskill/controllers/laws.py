@@ -52,7 +52,8 @@ class Law:
     Class attributes: ``variant`` (the key in :data:`LAWS`), ``output`` ("translation",
     "rotation" or "gripper": which composition chain it feeds), ``uses_keypoint`` /
     ``uses_axis`` (gathers the keypoint index / the signed candidate axis), ``needs_force``
-    (reads the EE force).
+    (reads the EE force), ``gains`` / ``vector_gains`` (the ``ControllerSpec.gains`` fields it gathers,
+    as attributes of the same name: :meth:`param` / :meth:`column`).
 
     Args:
         rows: ``slice(None)`` or an (n,) long tensor of env indices.
@@ -65,6 +66,8 @@ class Law:
     uses_keypoint: ClassVar[bool] = False
     uses_axis: ClassVar[bool] = True
     needs_force: ClassVar[bool] = False
+    gains: ClassVar[tuple[str, ...]] = ()
+    vector_gains: ClassVar[tuple[str, ...]] = ()
 
     def __init__(self, rows, specs: list[ControllerSpec], device):
         self.rows = rows
@@ -76,6 +79,10 @@ class Law:
         if self.uses_axis:
             self.slot = self.param(lambda s: s.axis.slot, torch.long)
             self.sign = self.column(lambda s: float(s.axis.sign))
+        for name in self.gains:
+            setattr(self, name, self.param(lambda s, name=name: getattr(s.gains, name)))
+        for name in self.vector_gains:
+            setattr(self, name, self.column(lambda s, name=name: getattr(s.gains, name)))
 
     # ------------------------------------------------------------------ parameters
     def param(self, fn: Callable[[ControllerSpec], float], dtype=torch.float32):
@@ -113,10 +120,7 @@ class PositionErrorLaw(Law):
     variant = "pos_err"
     uses_keypoint = True
     uses_axis = False
-
-    def __init__(self, rows, specs, device):
-        super().__init__(rows, specs, device)
-        self.k_p = self.column(lambda s: s.gains.k_p)
+    vector_gains = ("k_p",)
 
     def evaluate(self, state, targets):
         d, axis = position_attractor(state.position[self.rows], self.target(targets), None)
@@ -139,16 +143,13 @@ class CurlLaw(Law):
 
     variant = "curl"
     uses_keypoint = True
-
-    def __init__(self, rows, specs, device):
-        super().__init__(rows, specs, device)
-        self.speed = self.param(lambda s: s.gains.curl_speed)
+    gains = ("curl_speed",)
 
     def center(self, targets) -> torch.Tensor:
         return self.target(targets)
 
     def evaluate(self, state, targets):
-        return curl_attractor(state.position[self.rows], self.center(targets), self.axis(targets), self.speed)
+        return curl_attractor(state.position[self.rows], self.center(targets), self.axis(targets), self.curl_speed)
 
 
 class CurlOriginLaw(CurlLaw):
@@ -169,11 +170,7 @@ class ForceLaw(Law):
 
     variant = "force"
     needs_force = True
-
-    def __init__(self, rows, specs, device):
-        super().__init__(rows, specs, device)
-        self.f_d = self.param(lambda s: s.gains.f_d)
-        self.k_f = self.param(lambda s: s.gains.k_f)
+    gains = ("f_d", "k_f")
 
     def evaluate(self, state, targets):
         d, axis, _ = force_admittance(state.force[self.rows], self.f_d, self.axis(targets), self.k_f)
@@ -185,15 +182,12 @@ class ForceAttractorLaw(ForceLaw):
 
     variant = "force_kp"
     uses_keypoint = True
-
-    def __init__(self, rows, specs, device):
-        super().__init__(rows, specs, device)
-        self.band = self.column(lambda s: s.gains.force_band)
+    vector_gains = ("force_band",)
 
     def evaluate(self, state, targets):
         rows = self.rows
         return force_attractor(state.position[rows], self.target(targets), state.force[rows], self.f_d, self.axis(targets),
-                               self.k_f, self.band)
+                               self.k_f, self.force_band)
 
 
 class RotationLaw(Law):
@@ -202,13 +196,13 @@ class RotationLaw(Law):
 
     variant = "rot"
     output = ROTATION
+    vector_gains = ("k_r",)
 
     def __init__(self, rows, specs, device):
         super().__init__(rows, specs, device)
         chosen = specs[:1] if self.uniform else specs
         unit = [[float(s.ee_axis.sign) if j == s.ee_axis.index else 0.0 for j in range(3)] for s in chosen]
         self.ee_axis = torch.tensor(unit, device=device)  # (1, 3) when uniform, else (n, 3), EE frame
-        self.k_r = self.column(lambda s: s.gains.k_r)
 
     def evaluate(self, state, targets):
         R = state.rotation[self.rows]
