@@ -40,16 +40,19 @@ import numpy as np
 import tyro
 
 import train_ppo
-from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, TRAIN_RECONFIGURE_EVERY, _task_kwargs, check_env_id, check_method
+from tac_maniskill.cli import EnvId, Method, check_choices
+from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, TRAIN_RECONFIGURE_EVERY, _task_kwargs
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS
 from tac_maniskill.tasks import ENV_IDS
 
 
 @dataclass
 class Args:
+    """Policy steps/s of train_ppo end to end beside the bare simulator replaying its actions."""
+
     out: Path = Path("results/bench_training.json")
-    env_ids: list[str] = field(default_factory=lambda: list(ENV_IDS))
-    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    env_ids: list[EnvId] = field(default_factory=lambda: list(ENV_IDS))
+    methods: list[Method] = field(default_factory=lambda: list(METHODS))
     updates: int = 1
     """PPO updates per measurement (each n_steps x 20 policy steps)"""
     seed: int = 0
@@ -86,7 +89,7 @@ def bench_one(env_id: str, method: str, updates: int, seed: int, work: Path) -> 
     steps = PAPER_PPO[env_id].n_steps * PAPER_ROLLOUT_ENVS * updates
     log_path = work / f"{env_id}_{method}.npz"
     # two evaluations, half-way and at the end: the first builds the evaluation envs, the second reuses them
-    args = train_ppo.Args(env_id=env_id, method=method, seed=seed, total_steps=steps, num_envs=1, run_dir=work, eval_every=steps // 2,
+    args = train_ppo.Args.for_task(env_id, method=method, seed=seed, total_steps=steps, num_envs=1, run_dir=work, eval_every=steps // 2,
                           checkpoint_every=steps, record_actions=log_path, force=True)
     t = time.perf_counter()
     out = train_ppo.main(args)
@@ -114,10 +117,7 @@ def bench_one(env_id: str, method: str, updates: int, seed: int, work: Path) -> 
 
 
 def main(args: Args) -> dict:
-    for env_id in args.env_ids:
-        check_env_id(env_id)
-    for method in args.methods:
-        check_method(method)
+    check_choices(args)
     if args.updates < 1:
         raise ValueError(f"updates={args.updates} must be >= 1")
     results: dict = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip()}

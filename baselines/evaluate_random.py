@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import tyro
 
+from tac_maniskill.cli import EnvId, Method, check_choices
 from tac_maniskill.rl.envs import KEYPOINT_METHODS, METHODS, check_env_id, check_method
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.tasks import ENV_IDS
@@ -39,9 +40,11 @@ class UniformPolicy:
 
 @dataclass
 class Args:
+    """Evaluate a uniformly random policy on the held-out variations of every task and method."""
+
     out: Path = Path("results/ppo/random")
-    env_ids: list[str] = field(default_factory=lambda: list(ENV_IDS))
-    methods: list[str] = field(default_factory=lambda: list(METHODS))
+    env_ids: list[EnvId] = field(default_factory=lambda: list(ENV_IDS))
+    methods: list[Method] = field(default_factory=lambda: list(METHODS))
     variations: int = 15
     episodes_per_variation: int = 1
     seed: int = 0
@@ -66,10 +69,7 @@ def evaluate_random(env_id: str, method: str, variations: int = 15, episodes_per
 
 
 def main(args: Args) -> dict:
-    for env_id in args.env_ids:
-        check_env_id(env_id)
-    for method in args.methods:
-        check_method(method)
+    check_choices(args)
     if not 1 <= args.variations <= 15 or args.episodes_per_variation < 1:
         raise ValueError(f"variations={args.variations} must be in [1, 15] and episodes_per_variation={args.episodes_per_variation} >= 1")
     done = {}

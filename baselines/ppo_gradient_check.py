@@ -16,26 +16,30 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal, Optional
+from typing import Optional
 
 import numpy as np
 import torch
 import tyro
 
 import train_ppo
+from tac_maniskill.cli import EnvId, Method, check_choices
 from tac_maniskill.rl.envs import env_factory
 from tac_maniskill.rl.ppo_diagnostics import update_diagnostics
 
 
 @dataclass
 class Args:
-    env_id: str = "TAC-BlockTumble-v1"
-    method: Literal["ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes"] = "tac_manual"
+    """Gradient norms and clip scale of one default-size PPO update, raw and return-scaled rewards."""
+
+    env_id: EnvId = "TAC-BlockTumble-v1"
+    method: Method = "tac_manual"
     keypoints: str = "ground_truth"
     seed: int = 0
     minibatches: int = 10
     """minibatches the norms are averaged over"""
     out: Optional[Path] = None
+    """also write the result to this JSON"""
 
 
 def discounted_return_std(rewards: np.ndarray, episode_starts: np.ndarray, gamma: float) -> float:
@@ -51,8 +55,9 @@ def main(args: Args) -> dict:
     from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.vec_env import DummyVecEnv
 
+    check_choices(args)
     torch.set_num_threads(1)
-    run = train_ppo.Args(env_id=args.env_id, method=args.method, keypoints=args.keypoints, seed=args.seed, num_envs=1, obs_norm="none")
+    run = train_ppo.Args.for_task(args.env_id, method=args.method, keypoints=args.keypoints, seed=args.seed, num_envs=1, obs_norm="none")
     venv = DummyVecEnv([env_factory(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints)])
     venv.seed(args.seed)
     model = train_ppo.make_model(run, venv)

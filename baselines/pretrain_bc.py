@@ -35,16 +35,17 @@ from typing import Optional
 
 import numpy as np
 import torch
-import tyro
 from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
-from tac_maniskill.rl.envs import PRIORITY_LEVELS, check_keypoints, make_policy_env
+from tac_maniskill.cli import EnvId, check_choices, task_cli
+from tac_maniskill.rl.envs import check_env_id, check_keypoints, make_policy_env
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.rl.ppo_with_demos import demo_losses
 from tac_maniskill.rl.presets import PAPER_PPO
 from tac_maniskill.rl.runs import write_json
-from tac_maniskill.scripted import TASK_OF_ENV, ScriptConfig, run_episode, script_for
+from tac_maniskill.scripted import ScriptConfig, run_episode, script_for
+from tac_maniskill.tasks import task
 from tac_maniskill.wrapper import SB3Env
 
 METHOD = "tac_keypoints_axes"  # the scripts plan over the Keypoints+Axes set
@@ -52,17 +53,17 @@ METHOD = "tac_keypoints_axes"  # the scripts plan over the Keypoints+Axes set
 
 @dataclass
 class Args:
-    env_id: str = "TAC-DoorOpen-v1"
+    """Behaviour-clone a scripted TAC plan into an SB3 PPO policy; the defaults are the task's presets."""
+
+    env_id: EnvId = "TAC-DoorOpen-v1"
     single_keypoint: bool = False
-    """the script's single-keypoint plan (door: handle_top only, ``ground_truth:handle_top``)"""
+    """the script's single-keypoint plan (door: handle_top only, ground_truth:handle_top)"""
     two_level_plan: bool = False
-    """door: the plan whose every step fits two priority levels (``tac_maniskill.scripted.TwoLevelDoorScript``);
-    the default door plan needs four and is sent in round-robin chunks, which a memoryless
-    policy cannot always tell apart (a greedy clone can repeat one chunk forever)"""
+    """door: the plan whose every step fits two priority levels (TwoLevelDoorScript) instead of four in chunks"""
     episodes: int = 40
     """scripted episodes, one per train variation 0..episodes-1 (only successful ones are kept)"""
-    priority_levels: Optional[int] = None
-    """controllers per step (default: the task's PRIORITY_LEVELS, as train_ppo uses)"""
+    priority_levels: int = None  # type: ignore[assignment]  # the task's preset, filled in by __post_init__
+    """controllers per step (preset: the task's, as train_ppo uses)"""
     epochs: int = 200
     batch_size: int = 256
     learning_rate: float = 1e-3
@@ -75,17 +76,33 @@ class Args:
     eval_variations: int = 15
     """held-out test variations the cloned policy is evaluated on (0: no evaluation)"""
     eval_keypoints: Optional[str] = None
-    """keypoint provider of that evaluation (e.g. ``descriptor``, what a tac_keypoints_axes
-    policy is trained and reported with); default: the script's own (ground truth)"""
+    """keypoint provider of that evaluation, e.g. descriptor (unset: the script's own, ground truth)"""
     seed: int = 0
     threads: int = 1
-    """torch intra-op threads (the MLP is small; more only contend with the simulator)"""
+    """torch intra-op threads"""
     out: Path = Path("runs/bc/policy.zip")
+
+    def __post_init__(self):
+        check_env_id(self.env_id)
+        if self.priority_levels is None:
+            self.priority_levels = task(self.env_id).priority_levels
+
+    @classmethod
+    def for_task(cls, env_id: str = "TAC-DoorOpen-v1", **kw) -> "Args":
+        """The arguments for ``env_id`` with its presets (priority levels), ``kw`` overriding any field."""
+        return cls(env_id=env_id, **kw)
+
+
+def cli(argv: list[str] | None = None) -> Args:
+    """The command line's arguments, with the defaults of the task its --env-id names."""
+    return task_cli(Args, Args.for_task, argv, description="Behaviour-clone a scripted TAC plan into an SB3 PPO policy.",
+                    default_env_id="TAC-DoorOpen-v1")
 
 
 def _check(args: Args) -> None:
-    if args.env_id not in TASK_OF_ENV:
-        raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
+    check_choices(args)
+    if args.priority_levels < 1:
+        raise ValueError(f"--priority-levels {args.priority_levels}: must be >= 1")
     if args.dagger_rounds < 0:
         raise ValueError(f"--dagger-rounds {args.dagger_rounds}: must be >= 0")
     for name in ("episodes", "epochs", "batch_size", "dagger_episodes", "threads"):
@@ -237,7 +254,7 @@ def main(args: Args) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     _, keypoints = script_for(_script_args(args))
-    levels = args.priority_levels or PRIORITY_LEVELS[args.env_id]
+    levels = args.priority_levels
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     t0 = time.time()
@@ -275,4 +292,4 @@ def main(args: Args) -> dict:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    main(cli())

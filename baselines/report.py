@@ -2,16 +2,20 @@
 
     python baselines/report.py --run-dir runs runs/from_bc --out results/ppo
 
-Reads every finished ``<run-dir>/<env id>/<method>/seed<k>/eval.json`` (held-out success vs env
-steps, written by ``train_ppo.py``); the final success of a run is its last evaluation. Writes
-``<out>/table.md`` (mean (std) over seeds beside the paper's Table I), ``<out>/summary.json``
-(``{env id: {method: {mean, std, seeds, env_steps}}}``) and ``<out>/curves_<env id>.png``
-(success vs env steps, mean ± std over seeds, every method). TAC Keypoints and Keypoints+Axes
-rows are the runs with descriptor keypoints (the paper's setting); runs with ground-truth
-keypoints are reported as their own rows, ``<method>-ground_truth``, and so are runs that
-started from another model's weights (``train_ppo --init-from``, e.g. a behaviour clone of the
-scripted plan): ``<method>-init``. The histories copied to ``<out>/runs/`` by earlier reports
-are kept in the table (``--no-keep-committed`` reports only what is under ``--run-dir``).
+Reads every finished ``train_ppo.py`` run ``<run-dir>/<env id>/<exp name>/seed<k>/``: its
+``config.json`` (the method and settings) and ``eval.json`` (held-out success vs env steps; the
+final success of a run is its last evaluation). Runs are grouped by env id and exp name (the
+config's ``exp_name``, or the run's folder for a config written before the key); the seeds of a
+group must agree on the settings in :data:`GROUP_SETTINGS`. Writes ``<out>/table.md`` (mean
+(std) over seeds beside the paper's Table I: the rows named by a method are train_ppo's
+defaults, the others are variants, and runs started from another model's weights,
+``train_ppo --init-from``, have a table of their own), ``<out>/headline.md`` (the README's
+table), ``<out>/summary.json`` (``{env id: {exp name: {mean, std, seeds, env_steps,
+steps_to_<t>, sampled, method, settings}}}``, ``settings``: those that differ from
+train_ppo's defaults) and ``<out>/curves_<env id>.png`` (success vs env steps, mean ± std over
+seeds, every group). Each run's config and history is copied to
+``<out>/runs/<env id>/<exp name>/seed<k>.json``, and the copies already there are reported too
+(``--no-keep-committed`` reports only what is under ``--run-dir``).
 """
 
 from __future__ import annotations
@@ -23,81 +27,137 @@ from pathlib import Path
 import numpy as np
 import tyro
 
-from tac_maniskill.rl.envs import METHODS
-from tac_maniskill.rl.labels import method_label, parse_method_label
+import train_ppo
+from tac_maniskill.rl.envs import DEFAULT_KEYPOINTS, KEYPOINT_METHODS, METHODS
 from tac_maniskill.tasks import ENV_IDS, REGISTRY
 
 #: Paper Table I: success on 15 held-out variations, mean (std) over 5 seeds (the registry's ``paper``).
 PAPER = {env_id: dict(t.paper) for env_id, t in REGISTRY.items()}
+#: The settings a group of runs is one configuration of (``init_from`` and ``demos``: whether
+#: the run had them; their files differ by seed).
+GROUP_SETTINGS = ("method", "keypoints", "priority_levels", "rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef",
+                  "learning_rate", "init_from", "demos", "demo_coef", "demo_decay")
+#: Settings a PPO run from a clone may change and still be a "from a scripted-plan clone" cell
+#: of its method in the headline table.
+CLONE_SETTINGS = {"init_from", "demos", "demo_coef", "demo_decay", "ent_coef", "learning_rate", "rollout_envs", "obs_norm", "reward_norm"}
+#: What the earlier per-process update changed against today's defaults.
+PER_PROCESS_SETTINGS = {"rollout_envs", "obs_norm", "reward_norm"}
+CONVERTER = "scripts/convert_results_to_exp_names.py"
 
 
 @dataclass
 class Args:
+    """Gather finished train_ppo runs into results tables, a JSON summary and learning curves."""
+
     run_dir: list[Path] = field(default_factory=lambda: [Path("runs")])
-    """folders of ``train_ppo`` runs (``<dir>/<env id>/<label>/seed<k>/``); several may be given"""
+    """folders of train_ppo runs (<dir>/<env id>/<exp name>/seed<k>/); several may be given"""
     out: Path = Path("results")
     sampled_dir: Path | None = Path("results/ppo/sampled")
-    """``<env id>/<label>/seed<k>.json`` from ``evaluate.py --no-deterministic`` on a run's
-    final.zip: its sampled-action success, for runs whose own evaluations predate
-    ``--eval-sampled``"""
+    """<env id>/<exp name>/seed<k>.json of evaluate.py --no-deterministic, for runs evaluated before --eval-sampled"""
     clone_dir: Path | None = Path("results/ppo/clones")
-    """JSONs of ``pretrain_bc.py`` (behaviour clones of the scripted plan, no PPO): a table of
-    their held-out success of their own, ``<out>/clones.json``"""
+    """JSONs of pretrain_bc.py (behaviour clones, no PPO): their own table, <out>/clones.json"""
     random_dir: Path | None = Path("results/ppo/random")
-    """``<env id>/<method>.json`` from ``evaluate_random.py``: the uniformly random policy's
-    success on the same held-out variations, ``random_<method>`` rows and flat lines"""
+    """<env id>/<method>.json of evaluate_random.py: random_<method> rows and flat lines"""
     threshold: float = 0.8
-    """sample efficiency: the policy steps at which a method's mean held-out success first
-    reaches this (``steps_to_<threshold>``)"""
+    """sample efficiency: the policy steps at which a group's mean held-out success first reaches this"""
     keep_committed: bool = True
-    """also report the histories already copied to ``<out>/runs/`` by an earlier report (runs
-    whose folders are gone, e.g. from an earlier session); a finished run found under
-    --run-dir replaces its copy"""
+    """also report the copies in <out>/runs/ (runs whose folders are gone); a run under --run-dir replaces its copy"""
 
 
-def _finished_histories(run_dir: Path) -> dict:
-    """``{(env id, label, "seed<k>"): evaluations}`` of the finished runs under ``run_dir``."""
+@dataclass
+class Group:
+    """The finished runs of one experiment (an env id and exp name): one configuration."""
+
+    settings: dict
+    seeds: list = field(default_factory=list)  #: each seed's evaluation history
+    names: list = field(default_factory=list)  #: where each came from (for error messages)
+
+
+def run_settings(config: dict) -> dict:
+    """The :data:`GROUP_SETTINGS` of a run's config (keys it lacks take train_ppo's defaults)."""
+    args = train_ppo.Args.from_config(config)
+    settings = {k: getattr(args, k) for k in GROUP_SETTINGS}
+    settings["init_from"], settings["demos"] = args.init_from is not None, args.demos is not None
+    if args.method not in KEYPOINT_METHODS:  # its keypoint provider is never used
+        settings["keypoints"] = DEFAULT_KEYPOINTS
+    return settings
+
+
+def changed_settings(settings: dict, env_id: str) -> dict:
+    """The settings of a group that differ from a default run of its method on ``env_id``."""
+    default = run_settings({"env_id": env_id, "method": settings["method"]})
+    return {k: v for k, v in settings.items() if v != default[k]}
+
+
+def _finished_runs(run_dir: Path) -> dict:
+    """``{(env id, exp name, "seed<k>"): (config, evaluations, folder)}`` of the finished runs under ``run_dir``."""
     found = {}
     for path in sorted(run_dir.glob("*/*/seed*/eval.json")):
-        env_id, method, seed = path.parts[-4], path.parts[-3], path.parts[-2]
-        state_file = path.parent / "state.json"
-        finished = state_file.exists() and json.loads(state_file.read_text()).get("finished", False)
-        if finished:
-            found[env_id, method, seed] = json.loads(path.read_text())
+        folder = path.parent
+        state_file = folder / "state.json"
+        state = json.loads(state_file.read_text()) if state_file.exists() else {}
+        if not state.get("finished", False):
+            continue
+        config = json.loads((folder / "config.json").read_text()) if (folder / "config.json").exists() else state.get("config", {})
+        config = {"env_id": path.parts[-4], **config, "exp_name": config.get("exp_name") or path.parts[-3]}
+        if "method" not in config:
+            print(f"skipped {folder}: its config names no method")
+            continue
+        found[config["env_id"], config["exp_name"], folder.name] = (config, json.loads(path.read_text()), str(folder))
+    return found
+
+
+def _committed_runs(out: Path) -> dict:
+    """The copies an earlier report wrote to ``<out>/runs/<env id>/<exp name>/seed<k>.json``."""
+    found = {}
+    for path in sorted((out / "runs").glob("*/*/seed*.json")):
+        run = json.loads(path.read_text())
+        if not (isinstance(run, dict) and "config" in run and "evals" in run):
+            raise ValueError(f"{path} is an evaluation history without its run's config (written by an earlier report.py); "
+                             f"convert it once with python {CONVERTER}")
+        config = {"env_id": path.parts[-3], **run["config"], "exp_name": run["config"].get("exp_name") or path.parts[-2]}
+        found[config["env_id"], config["exp_name"], path.stem] = (config, run["evals"], str(path))
     return found
 
 
 def load_runs(run_dirs: list[Path], out: Path | None = None, sampled_dir: Path | None = None, keep_committed: bool = True) -> dict:
-    """Finished runs' evaluation histories by env id and method; with ``out``, each is also
-    copied to ``<out>/runs/<env id>/<method>/seed<k>.json`` so the results can be committed
-    without the run folders (checkpoints, TensorBoard logs), and (``keep_committed``) the
-    copies already there are reported too. A run whose last evaluation has no
-    ``success_rate_sampled`` takes it from ``sampled_dir`` when an evaluation of its final
-    policy with sampled actions is there (the entry then says ``"sampled_from"``)."""
-    histories: dict = {}
-    if out is not None and keep_committed:
-        for path in sorted((out / "runs").glob("*/*/seed*.json")):
-            histories[path.parts[-3], path.parts[-2], path.stem] = json.loads(path.read_text())
+    """Finished runs' evaluation histories, ``{env id: {exp name: Group}}``; with ``out``, each
+    run's config and history is also copied to ``<out>/runs/<env id>/<exp name>/seed<k>.json``
+    so the results can be committed without the run folders (checkpoints, TensorBoard logs), and
+    (``keep_committed``) the copies already there are reported too. A run whose last evaluation
+    has no ``success_rate_sampled`` takes it from ``sampled_dir`` when an evaluation of its final
+    policy with sampled actions is there (the entry then says ``"sampled_from"``). A ValueError
+    names two run folders filed under one name, and a group whose seeds disagree on a setting."""
+    found = _committed_runs(out) if out is not None and keep_committed else {}
+    live: dict = {}
     for run_dir in run_dirs:
-        histories.update(_finished_histories(run_dir))
+        for key, run in _finished_runs(run_dir).items():
+            if key in live:
+                raise ValueError(f"{live[key][2]} and {run[2]} are both run {key[2]} of {key[0]} {key[1]!r}: "
+                                 "give one of them its own --exp-name")
+            live[key] = run
+    found.update(live)
     runs: dict = {}
-    for (env_id, method, seed), evals in sorted(histories.items()):
-        try:
-            parse_method_label(method)
-        except ValueError:
-            continue
+    for (env_id, name, seed), (config, evals, source) in sorted(found.items()):
         if env_id not in ENV_IDS or not evals:
             continue
-        extra = sampled_dir / env_id / method / f"{seed}.json" if sampled_dir is not None else None
+        extra = sampled_dir / env_id / name / f"{seed}.json" if sampled_dir is not None else None
         if "success_rate_sampled" not in evals[-1] and extra is not None and extra.exists():
             res = json.loads(extra.read_text())
             if res.get("deterministic") is False:
                 evals[-1] = {**evals[-1], "success_rate_sampled": res["success_rate"], "sampled_from": str(extra)}
-        runs.setdefault(env_id, {}).setdefault(method, []).append(evals)
+        settings = run_settings(config)
+        group = runs.setdefault(env_id, {}).setdefault(name, Group(settings))
+        for k, v in settings.items():
+            if group.settings[k] != v:
+                raise ValueError(f"{env_id} {name!r} holds runs of two configurations: {k}={group.settings[k]!r} in {group.names[0]}, "
+                                 f"{k}={v!r} in {source}; give them their own --exp-name")
+        group.seeds.append(evals)
+        group.names.append(source)
         if out is not None:
-            dest = out / "runs" / env_id / method / f"{seed}.json"
+            dest = out / "runs" / env_id / name / f"{seed}.json"
             dest.parent.mkdir(parents=True, exist_ok=True)
-            dest.write_text(json.dumps(evals, indent=2) + "\n")
+            dest.write_text(json.dumps({"config": config, "evals": evals}, indent=2) + "\n")
     return runs
 
 
@@ -122,14 +182,16 @@ def steps_to(seeds: list, threshold: float, key: str = "success_rate") -> int | 
 
 
 def summarise(runs: dict, threshold: float = 0.8) -> dict:
-    """Final success per env id and method: ``mean``/``std``/``seeds`` with the policy's most
+    """Final success per env id and group: ``mean``/``std``/``seeds`` with the policy's most
     likely actions and, over the runs whose last evaluation has it, ``sampled`` (mean, std,
     seeds) with actions sampled from the policy; ``steps_to_<threshold>`` (greedy, and in
-    ``sampled``): when the mean curve first reaches ``threshold``, None if never."""
+    ``sampled``): when the mean curve first reaches ``threshold``, None if never; the group's
+    ``method`` and the ``settings`` in which it differs from train_ppo's defaults."""
     out: dict = {}
     key = f"steps_to_{threshold:g}"
-    for env_id, methods in runs.items():
-        for method, seeds in methods.items():
+    for env_id, groups in runs.items():
+        for name, group in groups.items():
+            seeds = group.seeds
             finals = [s[-1]["success_rate"] for s in seeds]
             entry = {
                 "mean": round(float(np.mean(finals)), 4),
@@ -142,7 +204,8 @@ def summarise(runs: dict, threshold: float = 0.8) -> dict:
             if sampled:
                 entry["sampled"] = {"mean": round(float(np.mean(sampled)), 4), "std": round(float(np.std(sampled)), 4), "seeds": len(sampled),
                                     key: steps_to(seeds, threshold, "success_rate_sampled")}
-            out.setdefault(env_id, {})[method] = entry
+            entry["method"], entry["settings"] = group.settings["method"], changed_settings(group.settings, env_id)
+            out.setdefault(env_id, {})[name] = entry
     return out
 
 
@@ -162,40 +225,67 @@ def _steps(v) -> str:
     return "not within budget" if v is None else f"{v // 1000}k" if v >= 1000 else str(v)
 
 
+def _learned(rows: dict) -> dict:
+    """The learned groups of a task's summary rows (not the random floor)."""
+    return {name: s for name, s in rows.items() if "method" in s}
+
+
 def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> str:
-    """The results table: per task the four methods, then their variants, then the random
-    floor (``random_<method>``); a learned row whose greedy and sampled means are both at or
-    below its action space's random row is marked so."""
+    """The results table: per task the four methods' default runs, then the other groups of each
+    method, then the random floor (``random_<method>``); groups started from another model's
+    weights in a second table. A learned row whose greedy and sampled means are both at or below
+    its action space's random row is marked so."""
     random = random or {}
     key = f"steps_to_{threshold:g}"
     header = [f"| task | method | ours: success mean (std) | seeds | sampled actions: mean (std), seeds | steps to {threshold:g} (greedy / sampled) "
               f"| env steps | paper |",
               "|---|---|---|---|---|---|---|---|"]
-    lines = ["PPO from scratch (rows without a suffix: train_ppo's defaults, the paper's update; `+minibatch4` / `+minibatch6`: "
-             "the earlier per-process update of 120 / 240 samples in minibatches of 4 / 6):", ""] + header
+    lines = ["PPO from scratch (rows named by a method: train_ppo's defaults, the paper's update; the others are named by their "
+             "train_ppo --exp-name, their settings in summary.json; `<method>_minibatch4` / `_minibatch6`: the earlier per-process "
+             "update of 120 / 240 samples in minibatches of 4 / 6):", ""] + header
     from_clone: list[str] = []
     for env_id in ENV_IDS:
-        variants = sorted((m for m in summary.get(env_id, {}) if m not in METHODS and not m.startswith("random_")),
-                          key=lambda m: (METHODS.index(parse_method_label(m)[0]), m))
-        for method in list(METHODS) + variants:
-            rows = from_clone if parse_method_label(method).init else lines
-            s = summary.get(env_id, {}).get(method)
-            paper = PAPER[env_id].get(method)
-            paper_s = f"{paper[0]} ({paper[1]})" if paper else "–"
-            ours = f"{s['mean']:.3f} ({s['std']:.3f})" if s else "not run"
-            sm = s.get("sampled") if s else None
-            sampled = f"{sm['mean']:.3f} ({sm['std']:.3f}), {sm['seeds']}" if sm else "–"
-            floor = random.get(env_id, {}).get(parse_method_label(method)[0])
-            if s and floor is not None and s["mean"] <= floor["mean"] and (sm is None or sm["mean"] <= floor["mean"]):
-                ours += " (not above random)"
-            eff = f"{_steps(s[key])} / {_steps(sm[key]) if sm else '–'}" if s and key in s else "–"
-            rows.append(f"| {env_id} | {method} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {s['env_steps'] if s else '–'} | {paper_s} |")
+        learned = _learned(summary.get(env_id, {}))
+        variants = sorted((m for m in learned if m not in METHODS), key=lambda m: (METHODS.index(learned[m]["method"]), m))
+        for name in list(METHODS) + variants:
+            s = learned.get(name)
+            if s and s["settings"].get("init_from"):  # a method's row is from scratch; this one goes to the clones' table
+                from_clone.append(_row(env_id, name, s, random, key))
+                if name not in METHODS:
+                    continue
+                s = None
+            lines.append(_row(env_id, name, s, random, key))
         for method, r in sorted(random.get(env_id, {}).items(), key=lambda kv: METHODS.index(kv[0])):
             lines.append(f"| {env_id} | random_{method} | {r['mean']:.3f} | – | ({r['episodes']} episodes) | – | 0 | – |")
     if from_clone:
-        lines += ["", "PPO started from a behaviour clone of the privileged scripted plan (`-init`; `-demos`: its demonstrations "
-                      "kept in every update), per-process update; steps are PPO steps after the clone:", ""] + header + from_clone
+        lines += ["", "PPO started from a behaviour clone of the privileged scripted plan (`train_ppo --init-from`; `_demos`: its "
+                      "demonstrations kept in every update), per-process update; steps are PPO steps after the clone:", ""] + header + from_clone
     return "\n".join(lines) + "\n"
+
+
+def _row(env_id: str, name: str, s: dict | None, random: dict, key: str) -> str:
+    """A row of :func:`table` (``s`` None: "not run")."""
+    paper = PAPER[env_id].get(name)
+    paper_s = f"{paper[0]} ({paper[1]})" if paper else "–"
+    ours = f"{s['mean']:.3f} ({s['std']:.3f})" if s else "not run"
+    sm = s.get("sampled") if s else None
+    sampled = f"{sm['mean']:.3f} ({sm['std']:.3f}), {sm['seeds']}" if sm else "–"
+    floor = random.get(env_id, {}).get(s["method"] if s else name)
+    if s and floor is not None and s["mean"] <= floor["mean"] and (sm is None or sm["mean"] <= floor["mean"]):
+        ours += " (not above random)"
+    eff = f"{_steps(s[key])} / {_steps(sm[key]) if sm else '–'}" if s and key in s else "–"
+    return f"| {env_id} | {name} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {s['env_steps'] if s else '–'} | {paper_s} |"
+
+
+def is_per_process_update(s: dict) -> bool:
+    """A group that differs from its method's defaults only in the earlier per-process update
+    (``--rollout-envs 0``, with the raw observations and rewards of then)."""
+    return set(s["settings"]) <= PER_PROCESS_SETTINGS and s["settings"].get("rollout_envs") == 0
+
+
+def is_clone_ppo(s: dict) -> bool:
+    """A group of PPO runs from a clone with its method's keypoints, levels and minibatches."""
+    return bool(s["settings"].get("init_from")) and set(s["settings"]) <= CLONE_SETTINGS
 
 
 def headline_table(summary: dict, threshold: float = 0.8) -> str:
@@ -216,11 +306,13 @@ def headline_table(summary: dict, threshold: float = 0.8) -> str:
 
     for env_id in ENV_IDS:
         rows = summary.get(env_id, {})
+        learned = _learned(rows)
         for method in METHODS:
-            s = rows.get(method)
-            old = next((v for m, v in rows.items() if m.startswith(method + "+minibatch")), None)
-            clones = [v for m, v in rows.items() if m.startswith(method + "-init")]
-            clone = max(clones, key=lambda v: v["mean"], default=None)
+            s = learned.get(method)
+            s = None if s and s["settings"].get("init_from") else s
+            own = {name: v for name, v in sorted(learned.items()) if v["method"] == method and v is not s}
+            old = next((v for v in own.values() if is_per_process_update(v)), None)
+            clone = max((v for v in own.values() if is_clone_ppo(v)), key=lambda v: v["mean"], default=None)
             rnd = rows.get(f"random_{method}")
             paper = PAPER[env_id].get(method)
             scratch, eff = (cell(s), _steps((s.get("sampled") or {}).get(key))) if s else ("no finished run", "–")
@@ -231,15 +323,19 @@ def headline_table(summary: dict, threshold: float = 0.8) -> str:
 
 
 def summarise_clones(clone_dir: Path) -> dict:
-    """``{env id: {"<method>, <eval keypoints>": {mean, std, seeds, sampled, demos_kept,
-    demo_steps}}}`` over the ``pretrain_bc.py`` JSONs in ``clone_dir`` (one per seed)."""
+    """``{env id: {"<method>[, <n> priority levels], <eval keypoints> keypoints[, two-level plan]":
+    {mean, std, seeds, sampled, demos_kept, demo_steps}}}`` over the ``pretrain_bc.py`` JSONs in
+    ``clone_dir`` (one per seed; the levels named when they are not the task's)."""
     groups: dict = {}
     for path in sorted(clone_dir.glob("*.json")):
         res = json.loads(path.read_text())
         if "success_rate" not in res or res.get("env_id") not in ENV_IDS:
             continue
-        label = method_label(res["method"], env_id=res["env_id"], priority_levels=res.get("priority_levels"))
-        key = f"{label}, {res.get('eval_keypoints', res['keypoints'])} keypoints"
+        key = res["method"]
+        levels = res.get("priority_levels")
+        if res["method"] != "ee_space" and levels is not None and levels != REGISTRY[res["env_id"]].priority_levels:
+            key += f", {levels} priority level{'s' if levels != 1 else ''}"
+        key += f", {res.get('eval_keypoints', res['keypoints'])} keypoints"
         if res.get("args", {}).get("two_level_plan"):
             key += ", two-level plan"
         groups.setdefault(res["env_id"], {}).setdefault(key, []).append(res)
@@ -269,7 +365,7 @@ def clone_table(clones: dict) -> str:
 
 def plot_curves(runs: dict, out: Path, random: dict | None = None) -> list[Path]:
     """``curves_<env id>.png``: held-out success vs policy steps, mean ± std over seeds per
-    method, and each action space's random-policy success as a dashed flat line."""
+    group, and each action space's random-policy success as a dashed flat line."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -277,11 +373,11 @@ def plot_curves(runs: dict, out: Path, random: dict | None = None) -> list[Path]
 
     random = random or {}
     paths = []
-    for env_id, methods in runs.items():
+    for env_id, groups in runs.items():
         fig, ax = plt.subplots(figsize=(8, 3.5))
-        for method, seeds in sorted(methods.items()):
-            steps, mean, std = mean_curve(seeds)
-            ax.plot(steps, mean, label=f"{method} ({len(seeds)} seeds)")
+        for name, group in sorted(groups.items()):
+            steps, mean, std = mean_curve(group.seeds)
+            ax.plot(steps, mean, label=f"{name} ({len(group.seeds)} seeds)")
             ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
         for k, (method, r) in enumerate(sorted(random.get(env_id, {}).items())):
             ax.axhline(r["mean"], ls="--", lw=1, color=f"C{k % 10}", alpha=0.7, label=f"random {method}")

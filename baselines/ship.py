@@ -1,10 +1,11 @@
 """Copy a finished run into ``assets/`` (what the package ships), with its metadata.
 
-    python baselines/ship.py --kind policy --run runs/TAC-ButtonPress-v1/tac_keypoints_axes/seed0
-    python baselines/ship.py --kind policy --run "runs/TAC-BlockTumble-v1/tac_keypoints_axes-ground_truth:top_center_2/seed0" --name single
-    python baselines/ship.py --kind keypoint-net --run runs/reinforce/TAC-BlockTumble-v1/seed0 --policy assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single.zip
+    python baselines/ship.py policy --run runs/TAC-ButtonPress-v1/tac_keypoints_axes/seed0
+    python baselines/ship.py policy --run runs/TAC-BlockTumble-v1/tac_keypoints_axes_top_center_2/seed0 --name single
+    python baselines/ship.py keypoint-net --run runs/reinforce/TAC-BlockTumble-v1/seed0 --policy assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single.zip
 
-``policy``: ``final.zip`` of a finished ``train_ppo.py`` run → ``assets/policies/<env id>_<method>[_<name>].zip``
+(``--kind policy`` / ``--kind keypoint-net`` before the other flags, the spelling before the
+subcommands, still works.) ``policy``: ``final.zip`` of a finished ``train_ppo.py`` run → ``assets/policies/<env id>_<method>[_<name>].zip``
 plus a ``.json`` beside it (the run's ``final.json`` with its held-out success and the
 command that made it). ``keypoint-net``: ``final.pt`` of a finished REINFORCE run →
 ``assets/reinforce/<env id>[-<family>].pt`` (fp16 weights; ``policy`` rewritten to the shipped
@@ -15,9 +16,10 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Union
 
 import torch
 import tyro
@@ -26,14 +28,39 @@ from tac_maniskill.assets.variations import assets_dir
 
 
 @dataclass
-class Args:
-    kind: Literal["policy", "keypoint-net"]
+class Policy:
+    """Ship a finished train_ppo run's final.zip as assets/policies/<env id>_<method>[_<name>].zip."""
+
     run: Path
-    """a finished run directory"""
+    """a finished train_ppo run folder"""
     name: str = ""
-    """policy: a suffix for the file name (e.g. single for a single-keypoint policy)"""
-    policy: Path | None = None
-    """keypoint-net: the shipped frozen policy it was trained with"""
+    """a suffix for the file name (e.g. single for a single-keypoint policy)"""
+
+
+@dataclass
+class KeypointNet:
+    """Ship a finished REINFORCE run's final.pt as assets/reinforce/<env id>[-<family>].pt."""
+
+    run: Path
+    """a finished train_keypoints_reinforce run folder"""
+    policy: Path
+    """the shipped frozen policy it was trained with"""
+
+
+Args = Union[Annotated[Policy, tyro.conf.subcommand("policy")], Annotated[KeypointNet, tyro.conf.subcommand("keypoint-net")]]
+
+
+def cli(argv: list[str] | None = None) -> Policy | KeypointNet:
+    """The command line's subcommand; ``--kind K`` (the flag before the subcommands) names it too."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    for k, arg in enumerate(argv):
+        if arg == "--kind" and k + 1 < len(argv):
+            argv = [argv[k + 1]] + argv[:k] + argv[k + 2:]
+            break
+        if arg.startswith("--kind="):
+            argv = [arg.partition("=")[2]] + argv[:k] + argv[k + 1:]
+            break
+    return tyro.cli(Args, args=argv, description="Copy a finished run into assets/ with its metadata.")
 
 
 def _finished(run: Path) -> dict:
@@ -74,16 +101,11 @@ def ship_keypoint_net(run: Path, policy: Path) -> Path:
     return dest
 
 
-def main(args: Args) -> Path:
-    if args.kind == "policy":
-        dest = ship_policy(args.run, args.name)
-    else:
-        if args.policy is None:
-            raise ValueError("keypoint-net needs --policy (the shipped frozen policy)")
-        dest = ship_keypoint_net(args.run, args.policy)
+def main(args: Policy | KeypointNet) -> Path:
+    dest = ship_policy(args.run, args.name) if isinstance(args, Policy) else ship_keypoint_net(args.run, args.policy)
     print(f"shipped {dest}")
     return dest
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    main(cli())

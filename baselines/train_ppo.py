@@ -1,24 +1,28 @@
 """Train a task policy with stable-baselines3 PPO (the paper's Table III hyperparameters).
 
     python baselines/train_ppo.py --env-id TAC-DoorOpen-v1 --method tac_keypoints_axes --seed 0
+    python baselines/train_ppo.py --env-id TAC-DoorOpen-v1 --help      # the door's defaults
 
 Methods: ``ee_space`` (continuous pd_ee_delta_pose), ``tac_manual``, ``tac_keypoints``,
-``tac_keypoints_axes`` (see :mod:`tac_maniskill.rl.envs`). Trains on the train split with
-``--num-envs`` CPU envs (one per subprocess) or, with ``--sim-backend physx_cuda`` on a CUDA
-machine, one batched ManiSkill env of ``--num-envs`` GPU-simulated scenes
-(``rl.envs.make_batched_vec_env``; built and tested on the CPU simulator with one env, not yet
-run on a GPU); writes to ``<run-dir>/<env id>/<method>/seed<k>/``:
+``tac_keypoints_axes`` (see :mod:`tac_maniskill.rl.envs`). The defaults are the presets of the
+task ``--env-id`` names (:mod:`tac_maniskill.tasks`: budget, priority levels, Table III's
+entropy bonus and learning rate). Trains on the train split with ``--num-envs`` CPU envs (one
+per subprocess) or, with ``--sim-backend physx_cuda`` on a CUDA machine, one batched ManiSkill
+env of ``--num-envs`` GPU-simulated scenes (``rl.envs.make_batched_vec_env``; built and tested
+on the CPU simulator with one env, not yet run on a GPU); writes to
+``<run-dir>/<env id>/<exp name>/seed<k>/`` (``--exp-name``, a free name, by default the method):
 
 The PPO update is the paper's whatever the number of env processes: n_steps x 20 samples
 (2400; door 4800) in minibatches of 80 (door 120), 4 epochs (``--rollout-envs``). Rewards are
 divided by a running estimate of the discounted return's std and observations standardised
-inside the policy (``--reward-norm``, ``--obs-norm``): with raw returns (std ~20, +100 for a
-success) the value loss's gradient was ~6x the policy's and SB3's global clip to
-``max_grad_norm`` 0.5 shrank every step ~8x (``diag/clip_scale`` in TensorBoard).
+inside the policy (``--reward-norm``, ``--obs-norm``), so that the value loss does not swamp
+SB3's global gradient clip (``diag/clip_scale`` in TensorBoard; measured in
+``docs/experiments.md``).
 
-- ``config.json`` (the arguments, the resolved budget and evaluation interval, and ``update``:
-  the effective samples, minibatch size and gradient steps of one PPO update),
-  ``state.json`` (progress, eval history, wall time by phase, finished flag);
+- ``config.json`` (the arguments with the run's ``exp_name``, the resolved budget and evaluation
+  interval, and ``update``: the effective samples, minibatch size and gradient steps of one PPO
+  update; ``report.py`` groups runs by it), ``state.json`` (progress, eval history, wall time
+  by phase, finished flag);
 - ``checkpoints/latest.zip`` every ``--checkpoint-every`` policy steps (``--resume`` continues
   from it, losing at most one interval), ``final.zip`` at the end;
 - ``eval.json``: success on the held-out test variations every ``--eval-every`` policy steps;
@@ -26,7 +30,8 @@ success) the value loss's gradient was ~6x the policy's and SB3's global clip to
   ``rollout/success``, ``eval/success_rate`` vs env steps, and ``diag/``: the policy, value and
   entropy gradient norms and the clip's scale, :mod:`tac_maniskill.rl.ppo_diagnostics`).
 
-A run directory that holds a finished run is not overwritten without ``--resume`` or ``--force``.
+A run directory that holds a run is not overwritten without ``--resume`` or ``--force``;
+``--resume`` refuses settings other than those in the run's ``config.json``.
 """
 
 from __future__ import annotations
@@ -39,17 +44,16 @@ from pathlib import Path
 from typing import Literal, Optional
 
 import numpy as np
-import tyro
 from tqdm import tqdm
 
-from tac_maniskill.rl.envs import HOLD_STEPS, check_env_id, check_keypoints, check_method, env_factory
+from tac_maniskill.cli import EnvId, Method, check_choices, task_cli
+from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, check_env_id, check_keypoints, check_method, env_factory
 from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy
-from tac_maniskill.rl.labels import method_label
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
 from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
 from tac_maniskill.rl.ppo_diagnostics import UpdateDiagnostics
-from tac_maniskill.rl.runs import prepare_run_dir, read_run_state, rebuild_run_state, write_json
-from tac_maniskill.tasks import REGISTRY
+from tac_maniskill.rl.runs import check_exp_name, prepare_run_dir, read_run_state, rebuild_run_state, write_json
+from tac_maniskill.tasks import ENV_IDS, REGISTRY, task
 
 REWARD_NORM_FILE = "reward_norm.pkl"
 
@@ -61,89 +65,107 @@ DEFAULT_BUDGET = {env_id: t.budget for env_id, t in REGISTRY.items()}
 DEFAULT_EVALS_PER_RUN = 10
 DEFAULT_MIN_EVAL_EVERY = 25_000
 #: Settings of a run that --resume must not change (a run folder holds one configuration).
-RESUME_FIXED = ("rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef", "learning_rate", "keypoints", "priority_levels")
+RESUME_FIXED = ("method", "rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef", "learning_rate", "keypoints",
+                "priority_levels")
+#: Fields whose default is the task's preset: left out (None) when an Args is made, they are
+#: filled in from the registry (a config.json written before that holds None for them, too).
+TASK_PRESET_FIELDS = ("total_steps", "priority_levels", "ent_coef", "learning_rate")
 
 
 @dataclass
 class Args:
-    env_id: str = "TAC-ButtonPress-v1"
-    method: Literal["ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes"] = "tac_keypoints_axes"
+    """Train (or resume) one PPO run; the defaults are the presets of the task --env-id names."""
+
+    env_id: EnvId = ENV_IDS[0]
+    method: Method = "tac_keypoints_axes"
+    exp_name: Optional[str] = None
+    """the run's name, its folder under <run-dir>/<env id>/ (unset: the method)"""
     seed: int = 0
-    total_steps: Optional[int] = None
-    """policy steps (all envs together); default per task, DEFAULT_BUDGET"""
+    total_steps: int = None  # type: ignore[assignment]  # the task's preset (TASK_PRESET_FIELDS)
+    """policy steps of the run, all envs together (preset: the task's budget)"""
     num_envs: int = 4
     sim_backend: Literal["physx_cpu", "physx_cuda"] = "physx_cpu"
-    """physx_cpu: --num-envs env processes on the CPU simulator; physx_cuda: one batched env
-    simulating --num-envs scenes on the GPU (each scene one training variation, drawn when the
-    env is built); held-out evaluation runs on the CPU simulator either way"""
+    """physx_cpu: --num-envs env processes; physx_cuda: one batched GPU env of --num-envs scenes"""
     run_dir: Path = Path("runs")
     checkpoint_every: int = 5_000
     eval_every: Optional[int] = None
-    """policy steps between held-out evaluations; default the budget / 10, at least 25k"""
+    """policy steps between held-out evaluations (unset: total steps / 10, at least 25k)"""
     eval_variations: int = 15
     eval_sampled: bool = True
-    """also evaluate with actions sampled from the policy (as in training), not only its most
-    likely ones: a memoryless deterministic policy that must alternate two controllers in an
-    unchanging state (the door's orient phase) repeats one of them forever"""
+    """also evaluate with actions sampled from the policy, not only its most likely ones"""
     keypoints: str = "descriptor"
-    """keypoint provider for tac_keypoints / tac_keypoints_axes: descriptor (the paper),
-    ground_truth, or ground_truth:<name>[,<name>...] (a subset of the semantic points, e.g.
-    ground_truth:handle_top for a single-keypoint policy); runs with another provider than
-    descriptor are filed as ``<method>-<keypoints>``"""
-    priority_levels: Optional[int] = None
-    """TAC methods: controllers composed per step; default the task's (training.PRIORITY_LEVELS)"""
-    ent_coef: Optional[float] = None
-    """entropy bonus; default the paper's (Table III: 0.01). Not part of the run's label (nor are
-    --learning-rate, --rollout-envs, --reward-norm and --obs-norm): give runs that change them a
-    --tag or their own --run-dir (--resume refuses a changed setting)"""
-    learning_rate: Optional[float] = None
-    """Adam step size; default the paper's (Table III: 2.5e-4)"""
+    """keypoint provider: descriptor, ground_truth or ground_truth:<name>[,<name>...]"""
+    priority_levels: int = None  # type: ignore[assignment]
+    """TAC methods: controllers composed per step (preset: the task's)"""
+    ent_coef: float = None  # type: ignore[assignment]
+    """entropy bonus (preset: the task's Table III value)"""
+    learning_rate: float = None  # type: ignore[assignment]
+    """Adam step size (preset: the task's Table III value)"""
     rollout_envs: int = PAPER_ROLLOUT_ENVS
-    """samples per PPO update = n_steps x this, however many env processes collect them (the
-    paper's ~20 parallel envs: 2400, door 4800); 0: n_steps per process (one process: 120)"""
+    """samples per PPO update = n_steps x this, however many processes collect them; 0: n_steps per process"""
     minibatch_size: Optional[int] = None
-    """samples per PPO minibatch; default the update's samples / n_minibatches (Table III: 30,
-    door 40 -> 80, door 120). Runs that set it are filed as ``<label>-mb<n>``"""
+    """samples per PPO minibatch (unset: the update's samples / the task's n_minibatches)"""
     reward_norm: bool = True
-    """divide rewards by a running estimate of the discounted return's std (SB3 VecNormalize,
-    reward only; checkpointed): keeps the value loss from swamping the clipped gradient"""
+    """divide rewards by a running estimate of the discounted return's std (checkpointed)"""
     obs_norm: Literal["running", "none"] = "running"
-    """observation scaling inside the policy: running mean/std per feature (RunningObsNorm,
-    saved in the .zip), or none (raw: contact force in newtons beside offsets in metres)"""
+    """observation scaling inside the policy: running mean/std per feature, or none (raw)"""
     resume: bool = False
     force: bool = False
     device: str = "cpu"
     torch_threads: int = 1
-    """intra-op threads of the learner process (the MLP is tiny; more threads only spin
-    against the env processes for the cores)"""
+    """intra-op threads of the learner process"""
     record_actions: Optional[Path] = None
-    """write the pd_ee_delta_pose actions sent to the simulator to this .npz when the run ends
-    (one CPU env process; baselines/bench_training.py replays them on the bare task)"""
+    """write the pd_ee_delta_pose actions sent to the simulator to this .npz (one CPU env process)"""
     init_from: Optional[Path] = None
-    """start a new run from this SB3 .zip's policy and value weights (e.g. a behaviour-cloned
-    policy, baselines/pretrain_bc.py) instead of a random initialisation; its observation and
-    action spaces must be this run's. The run is evaluated once before training (0 steps) and
-    filed as ``<label>-init`` (pass the same --init-from with --resume)"""
+    """start from this SB3 .zip's policy and value weights (e.g. a behaviour clone); needs --obs-norm none"""
     demos: Optional[Path] = None
-    """a ``.demos.npz`` of the scripted plan (written by baselines/pretrain_bc.py beside its
-    clone): every PPO update is followed by one epoch of behaviour cloning on it, its loss
-    weighted --demo-coef x --demo-decay^k at the k-th update (DAPG-style fine-tuning,
-    tac_maniskill.rl.ppo_with_demos; TAC methods). Filed as ``<label>-demos`` (pass the same --demos with --resume)"""
+    """a .demos.npz of the scripted plan: behaviour cloning on it after every PPO update (TAC methods)"""
     demo_coef: float = 1.0
     """weight of the demonstrations' negative log-likelihood (with --demos)"""
     demo_decay: float = 1.0
     """per-update factor on --demo-coef, in (0, 1] (1: a constant weight)"""
     tag: Optional[str] = None
-    """a name for what the label leaves out (e.g. ``two_level``: the clone of --init-from was
-    made from the two-level door plan); the run is filed as ``<label>+<tag>`` and reported as its
-    own row. Letters, digits, underscores"""
+    """deprecated, use --exp-name: names the run <method>+<tag>"""
+
+    def __post_init__(self):
+        check_env_id(self.env_id)
+        t = task(self.env_id)
+        preset = dict(total_steps=t.budget, priority_levels=t.priority_levels, ent_coef=t.ppo.ent_coef, learning_rate=t.ppo.learning_rate)
+        for key, value in preset.items():
+            if getattr(self, key) is None:
+                setattr(self, key, value)
+
+    @classmethod
+    def for_task(cls, env_id: str = ENV_IDS[0], **kw) -> "Args":
+        """The arguments of a run on ``env_id`` with that task's presets (budget, priority
+        levels, entropy bonus, learning rate), ``kw`` overriding any field."""
+        return cls(env_id=env_id, **kw)
+
+    @classmethod
+    def from_config(cls, config: dict) -> "Args":
+        """The arguments a run's ``config.json`` records: keys it lacks (written before they
+        existed) take today's defaults, None for a task-preset field means that preset, keys
+        that are no fields (``update``, ``normalize``, ...) are ignored."""
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        kw = {key: Path(value) if value is not None and "Path" in str(fields[key].type) else value
+              for key, value in config.items() if key in fields}
+        return cls(**kw)
+
+
+def cli(argv: list[str] | None = None) -> Args:
+    """The command line's arguments, with the defaults of the task its --env-id names."""
+    return task_cli(Args, Args.for_task, argv, description="Train (or resume) one PPO run of a task policy.")
+
+
+def exp_name(args: Args) -> str:
+    """The run's name: --exp-name, else the method (``<method>+<tag>`` with the deprecated --tag)."""
+    if args.exp_name is not None:
+        return args.exp_name
+    return args.method if args.tag is None else f"{args.method}+{args.tag}"
 
 
 def run_path(args: Args) -> Path:
-    label = method_label(args.method, args.keypoints, args.env_id, args.priority_levels, False,
-                         init=args.init_from is not None, minibatch_size=args.minibatch_size, demos=args.demos is not None,
-                         tag=args.tag)
-    return args.run_dir / args.env_id / label / f"seed{args.seed}"
+    return args.run_dir / args.env_id / exp_name(args) / f"seed{args.seed}"
 
 
 def update_sizes(args: Args) -> dict[str, int]:
@@ -163,11 +185,21 @@ def default_eval_every(total: int) -> int:
 def _validate(args: Args) -> int:
     check_env_id(args.env_id)
     check_method(args.method)
-    total = args.total_steps if args.total_steps is not None else DEFAULT_BUDGET[args.env_id]
+    check_choices(args)
+    total = args.total_steps
     if total <= 0:
         raise ValueError(f"total_steps={total} must be positive")
+    if args.exp_name is not None and args.tag is not None:
+        raise ValueError(f"--exp-name {args.exp_name!r} and --tag {args.tag!r}: give one (--tag is the deprecated spelling)")
+    name = check_exp_name(exp_name(args))
+    if args.tag is not None:
+        import warnings
+
+        warnings.warn(f"--tag is deprecated: pass --exp-name {name}", FutureWarning, stacklevel=2)
+    if name in METHODS and name != args.method:
+        raise ValueError(f"--exp-name {name!r} is the default name of method {name}'s runs; pick another name for a {args.method} run")
     check_keypoints(args.keypoints)
-    if args.priority_levels is not None and args.priority_levels < 1:
+    if args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
         raise ValueError(f"num_envs={args.num_envs} must be >= 1")
@@ -178,9 +210,9 @@ def _validate(args: Args) -> int:
             raise ValueError("--sim-backend physx_cuda needs a CUDA GPU, and torch sees none here; use physx_cpu (env processes)")
     if args.torch_threads < 1:
         raise ValueError(f"torch_threads={args.torch_threads} must be >= 1")
-    if args.learning_rate is not None and args.learning_rate <= 0:
+    if args.learning_rate <= 0:
         raise ValueError(f"learning_rate={args.learning_rate} must be positive")
-    if args.ent_coef is not None and args.ent_coef < 0:
+    if args.ent_coef < 0:
         raise ValueError(f"ent_coef={args.ent_coef} must be >= 0")
     if args.rollout_envs < 0:
         raise ValueError(f"rollout_envs={args.rollout_envs}: allowed 0 (n_steps per process) or >= 1 (the paper: 20)")
@@ -346,25 +378,27 @@ def make_model(args: Args, venv, algo=None, tensorboard_log: str | None = None):
     policy_kwargs = dict(features_extractor_class=RunningObsNorm) if args.obs_norm == "running" else None
     return algo(
         "MlpPolicy", venv, policy_kwargs=policy_kwargs, n_steps=sizes["n_steps_per_env"], batch_size=sizes["minibatch"], n_epochs=hp.n_epochs,
-        gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef if args.ent_coef is not None else hp.ent_coef,
-        vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=args.learning_rate if args.learning_rate is not None else hp.learning_rate,
+        gamma=hp.gamma, gae_lambda=hp.gae_lambda, clip_range=hp.clip_range, ent_coef=args.ent_coef,
+        vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=args.learning_rate,
         seed=args.seed, tensorboard_log=tensorboard_log, device=args.device, verbose=0,
     )
 
 
 def _check_resume_config(args: Args, out: Path, venv) -> None:
     """--resume continues the configuration the run folder holds; a changed setting is refused
-    (settings a run from before they existed did not record are not checked)."""
+    (settings a run from before they existed did not record are not checked; None for a task
+    preset, as configs written before the presets were resolved hold, is that preset)."""
     path = out / "config.json"
     if not path.exists():
         return
     saved = json.loads(path.read_text())
+    theirs = Args.from_config(saved)
     for key in RESUME_FIXED:
         mine = getattr(args, key)
-        if key in saved and saved[key] != mine:
+        if key in saved and getattr(theirs, key) != mine:
             venv.close()
             raise ValueError(f"--resume of {out}: it was run with {key}={saved[key]!r}, not {mine!r}; "
-                             f"pass the same value, or give the new setting its own --tag or --run-dir")
+                             f"pass the same value, or give the new setting its own --exp-name or --run-dir")
 
 
 def init_weights(model, path: Path) -> None:
@@ -444,7 +478,7 @@ def _train(args: Args) -> Path:
         print(f"resuming {out} at {model.num_timesteps} steps")
     else:
         config = {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()}
-        config["total_steps"], config["eval_every"] = total, eval_every(args, total)
+        config["exp_name"], config["total_steps"], config["eval_every"] = exp_name(args), total, eval_every(args, total)
         config["update"] = {**sizes, "epochs": hp.n_epochs, "gradient_steps": hp.n_epochs * -(-sizes["samples"] // sizes["minibatch"])}
         state = {"config": config, "timesteps": 0, "evals": [], "finished": False, "start_time": time.time()}
         write_json(out / "config.json", state["config"])
@@ -470,13 +504,13 @@ def _train(args: Args) -> Path:
             timing[key] = timing.get(key, 0.0) + entry[key]
     eval_envs.close()
     state["finished"] = True
-    state["env_id"], state["method"], state["seed"] = args.env_id, args.method, args.seed
+    state["env_id"], state["method"], state["seed"], state["exp_name"] = args.env_id, args.method, args.seed, exp_name(args)
     write_json(state_path, state)
     write_json(out / "final.json", {"env_id": args.env_id, "method": args.method, "seed": args.seed, "keypoints": args.keypoints,
                                     "priority_levels": args.priority_levels, "reward_norm": args.reward_norm, "obs_norm": args.obs_norm,
                                     "minibatch_size": args.minibatch_size, "demos": None if args.demos is None else str(args.demos),
                                     "demo_coef": args.demo_coef if args.demos is not None else None,
-                                    "demo_decay": args.demo_decay if args.demos is not None else None, "tag": args.tag,
+                                    "demo_decay": args.demo_decay if args.demos is not None else None, "exp_name": exp_name(args),
                                     "env_steps": int(model.num_timesteps)})
     venv.close()
     print(f"done: {out} success {state['evals'][-1]['success_rate']:.2f} at {model.num_timesteps} steps")
@@ -484,4 +518,4 @@ def _train(args: Args) -> Path:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    main(cli())

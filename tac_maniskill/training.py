@@ -1,5 +1,5 @@
 """Deprecated location of the training and evaluation helpers, kept for one release: they are in
-:mod:`tac_maniskill.rl` (``envs``, ``hold``, ``evaluation``, ``presets``, ``runs``, ``labels``)
+:mod:`tac_maniskill.rl` (``envs``, ``hold``, ``evaluation``, ``presets``, ``runs``)
 and the per-task values in :mod:`tac_maniskill.tasks`.
 """
 
@@ -23,7 +23,6 @@ from tac_maniskill.rl.envs import (  # noqa: F401
 )
 from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy, run_policy_episode  # noqa: F401
 from tac_maniskill.rl.hold import HoldAction  # noqa: F401
-from tac_maniskill.rl.labels import MethodLabel, check_tag, method_label, parse_method_label  # noqa: F401
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, PPOSettings, ppo_update_sizes, rollout_n_steps  # noqa: F401
 from tac_maniskill.rl.runs import CorruptRunFile, prepare_run_dir, read_run_state, rebuild_run_state, write_json  # noqa: F401
 from tac_maniskill.tasks import ENV_IDS  # noqa: F401

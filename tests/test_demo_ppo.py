@@ -123,17 +123,18 @@ def test_train_ppo_files_demo_runs_apart_checks_and_resumes_them(tmp_path, monke
     path = tmp_path / "button.demos.npz"
     np.savez(path, obs=obs, actions=actions, returns=np.zeros(n, np.float32), episode=np.zeros(n, np.int64))
     base = dict(env_id="TAC-ButtonPress-v1", method="tac_manual", total_steps=240, num_envs=1, run_dir=tmp_path,
-                checkpoint_every=120, eval_every=240, eval_variations=1, eval_sampled=False, rollout_envs=1, obs_norm="none")
+                checkpoint_every=120, eval_every=240, eval_variations=1, eval_sampled=False, rollout_envs=1, obs_norm="none",
+                exp_name="tac_manual_demos")
     with pytest.raises(ValueError, match="--obs-norm running: the demonstrations' observations are raw"):
-        train_ppo.main(train_ppo.Args(**{**base, "obs_norm": "running"}, demos=path))
+        train_ppo.main(train_ppo.Args.for_task(**{**base, "obs_norm": "running"}, demos=path))
     with pytest.raises(ValueError, match="ee_space has continuous actions"):
-        train_ppo.main(train_ppo.Args(**{**base, "method": "ee_space"}, demos=path))
+        train_ppo.main(train_ppo.Args.for_task(**{**base, "method": "ee_space"}, demos=path))
     with pytest.raises(FileNotFoundError, match="--demos .*none.npz: no such file"):
-        train_ppo.main(train_ppo.Args(**base, demos=tmp_path / "none.npz"))
+        train_ppo.main(train_ppo.Args.for_task(**base, demos=tmp_path / "none.npz"))
     with pytest.raises(ValueError, match="demo_decay=1.5"):
-        train_ppo.main(train_ppo.Args(**base, demos=path, demo_decay=1.5))
-    out = train_ppo.main(train_ppo.Args(**base, demos=path, demo_coef=0.5))
-    assert out.parent.name == "tac_manual-demos"
+        train_ppo.main(train_ppo.Args.for_task(**base, demos=path, demo_decay=1.5))
+    out = train_ppo.main(train_ppo.Args.for_task(**base, demos=path, demo_coef=0.5))
+    assert out.parent.name == "tac_manual_demos"  # filed apart from plain PPO runs by its name
     final = json.loads((out / "final.json").read_text())
     assert final["demos"] == str(path) and final["demo_coef"] == 0.5 and final["demo_decay"] == 1.0 and final["env_steps"] == 240
     # continued to a larger budget with --resume: the checkpoint is reloaded as PPOWithDemos
@@ -146,10 +147,10 @@ def test_train_ppo_files_demo_runs_apart_checks_and_resumes_them(tmp_path, monke
         return attach(self, *a, **kw)
 
     monkeypatch.setattr(PPOWithDemos, "attach_demonstrations", spy)
-    train_ppo.main(train_ppo.Args(**{**base, "total_steps": 360}, demos=path, demo_coef=0.5, resume=True))
+    train_ppo.main(train_ppo.Args.for_task(**{**base, "total_steps": 360}, demos=path, demo_coef=0.5, resume=True))
     assert attached == [240] and json.loads((out / "final.json").read_text())["env_steps"] == 360
     wrong = tmp_path / "wrong.demos.npz"
     np.savez(wrong, obs=obs[:, :-1], actions=actions)
     with pytest.raises(ValueError, match="observations of shape"):
-        train_ppo.main(train_ppo.Args(**{**base, "run_dir": tmp_path / "w"}, demos=wrong))
-    assert not (tmp_path / "w" / "TAC-ButtonPress-v1" / "tac_manual-demos" / "seed0" / "state.json").exists()
+        train_ppo.main(train_ppo.Args.for_task(**{**base, "run_dir": tmp_path / "w"}, demos=wrong))
+    assert not (tmp_path / "w" / "TAC-ButtonPress-v1" / "tac_manual_demos" / "seed0" / "state.json").exists()

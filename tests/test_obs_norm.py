@@ -41,7 +41,7 @@ def test_normalized_training_saves_its_statistics_with_the_policy(tmp_path):
     import train_ppo
     from stable_baselines3 import PPO
 
-    args = train_ppo.Args(env_id="TAC-ButtonPress-v1", method="tac_manual", total_steps=480, num_envs=1, run_dir=tmp_path,
+    args = train_ppo.Args.for_task(env_id="TAC-ButtonPress-v1", method="tac_manual", total_steps=480, num_envs=1, run_dir=tmp_path,
                           checkpoint_every=240, eval_every=480, eval_variations=1, eval_sampled=False, rollout_envs=1)
     out = train_ppo.main(args)  # observation and reward normalisation are the defaults
     assert out.parent.name == "tac_manual"

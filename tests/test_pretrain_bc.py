@@ -20,25 +20,25 @@ def test_discounted_returns():
 
 def test_bad_arguments(tmp_path):
     with pytest.raises(ValueError, match="--episodes 0"):
-        pretrain_bc.main(pretrain_bc.Args(episodes=0, out=tmp_path / "p.zip"))
+        pretrain_bc.main(pretrain_bc.Args.for_task(episodes=0, out=tmp_path / "p.zip"))
     with pytest.raises(ValueError, match="must end in .zip"):
-        pretrain_bc.main(pretrain_bc.Args(out=tmp_path / "p.pt"))
+        pretrain_bc.main(pretrain_bc.Args.for_task(out=tmp_path / "p.pt"))
     with pytest.raises(ValueError, match="--holdout 1.0"):
-        pretrain_bc.main(pretrain_bc.Args(holdout=1.0, out=tmp_path / "p.zip"))
+        pretrain_bc.main(pretrain_bc.Args.for_task(holdout=1.0, out=tmp_path / "p.zip"))
     with pytest.raises(ValueError, match="--single-keypoint: allowed only for"):
-        pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", single_keypoint=True, out=tmp_path / "p.zip"))
+        pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", single_keypoint=True, out=tmp_path / "p.zip"))
     with pytest.raises(ValueError, match="--eval-keypoints='learned'"):
-        pretrain_bc.main(pretrain_bc.Args(eval_keypoints="learned", out=tmp_path / "p.zip"))
+        pretrain_bc.main(pretrain_bc.Args.for_task(eval_keypoints="learned", out=tmp_path / "p.zip"))
     with pytest.raises(ValueError, match="--two-level-plan: allowed only for"):
-        pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", two_level_plan=True, out=tmp_path / "p.zip"))
+        pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", two_level_plan=True, out=tmp_path / "p.zip"))
     # demonstrations of the two plans are cached apart
-    plain, two = pretrain_bc.Args(out=tmp_path / "p.zip"), pretrain_bc.Args(two_level_plan=True, out=tmp_path / "p.zip")
+    plain, two = pretrain_bc.Args.for_task(out=tmp_path / "p.zip"), pretrain_bc.Args.for_task(two_level_plan=True, out=tmp_path / "p.zip")
     assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(two, "ground_truth", 2)
 
 
 def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
     bc = tmp_path / "bc" / "button.zip"
-    args = pretrain_bc.Args(env_id="TAC-ButtonPress-v1", episodes=3, epochs=150, holdout=0.34, eval_variations=0, out=bc)
+    args = pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=3, epochs=150, holdout=0.34, eval_variations=0, out=bc)
     out = pretrain_bc.main(args)
     assert out["demos_kept"] >= 2 and out["demo_steps"] > 20 and bc.is_file()
     assert out["heldout_steps"] > 0 and 0.0 <= out["heldout_accuracy"] <= 1.0
@@ -70,15 +70,15 @@ def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
         return real_eval(model, *a, **k)
 
     monkeypatch.setattr(train_ppo, "run_eval", spy)
-    run = train_ppo.main(train_ppo.Args(**ppo_args))
+    run = train_ppo.main(train_ppo.Args.for_task(**ppo_args))
     evals = json.loads((run / "eval.json").read_text())
     assert seen["same"] and [e["env_steps"] for e in evals] == [0, 120]
     assert json.loads((run / "config.json").read_text())["init_from"] == str(bc)
     # another method's spaces are refused, naming what differs
     with pytest.raises(ValueError, match="action_space"):
-        train_ppo.main(train_ppo.Args(**{**ppo_args, "method": "ee_space"}))
+        train_ppo.main(train_ppo.Args.for_task(**{**ppo_args, "method": "ee_space"}))
     with pytest.raises(FileNotFoundError, match="--init-from"):
-        train_ppo.main(train_ppo.Args(**{**ppo_args, "init_from": tmp_path / "missing.zip", "force": True}))
+        train_ppo.main(train_ppo.Args.for_task(**{**ppo_args, "init_from": tmp_path / "missing.zip", "force": True}))
 
 
 def test_dagger_labels_the_clones_own_states(tmp_path, monkeypatch):
@@ -92,7 +92,7 @@ def test_dagger_labels_the_clones_own_states(tmp_path, monkeypatch):
         return out
 
     monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
-    out = pretrain_bc.main(pretrain_bc.Args(env_id="TAC-ButtonPress-v1", episodes=2, epochs=20, dagger_rounds=1, dagger_episodes=2,
+    out = pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=20, dagger_rounds=1, dagger_episodes=2,
                                             eval_variations=0, out=tmp_path / "d.zip"))
     assert [actor for actor, _ in seen] == [False, True]
     script_part, dagger_part = seen[0][1], seen[1][1]

@@ -1,9 +1,12 @@
-"""report.py's sample-efficiency column and random-policy floor, on hand-made histories."""
+"""report.py on hand-made runs: the sample-efficiency column, the random-policy floor, and runs
+grouped by the config they were trained with."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+import pytest
 
 import report
 
@@ -12,13 +15,22 @@ def _evals(points):
     return [{"env_steps": s, "success_rate": g, "success_rate_sampled": p} for s, g, p in points]
 
 
-def _finished_runs(runs: Path, finals: dict[str, float]) -> None:
-    """One finished block run per label, its held-out success 0 at the start and ``final`` at 50k."""
-    for label, final in finals.items():
-        d = runs / "TAC-BlockTumble-v1" / label / "seed0"
+#: what the earlier per-process update changed (train_ppo --rollout-envs 0 --obs-norm none --no-reward-norm)
+PER_PROCESS = {"rollout_envs": 0, "obs_norm": "none", "reward_norm": False}
+FROM_CLONE = {**PER_PROCESS, "init_from": "bc.zip", "demos": "bc.demos.npz", "ent_coef": 0.0, "learning_rate": 5e-5}
+
+
+def _finished_runs(runs: Path, finals: dict, seed: int = 0, env_id: str = "TAC-BlockTumble-v1") -> None:
+    """One finished run per exp name, ``{name: final}`` (a run of the method ``name`` with
+    train_ppo's defaults) or ``{name: (final, config)}``; its held-out success 0 at the start and
+    ``final`` at 50k."""
+    for name, spec in finals.items():
+        final, config = spec if isinstance(spec, tuple) else (spec, {"method": name})
+        d = runs / env_id / name / f"seed{seed}"
         d.mkdir(parents=True)
         (d / "eval.json").write_text(json.dumps(_evals([(0, 0.0, 0.0), (50_000, final, final)])))
         (d / "state.json").write_text(json.dumps({"finished": True}))
+        (d / "config.json").write_text(json.dumps({"env_id": env_id, "seed": seed, "exp_name": name, **config}))
 
 
 def test_steps_to_threshold_is_where_the_mean_over_seeds_first_reaches_it():
@@ -54,7 +66,8 @@ def test_random_rows_and_not_above_random_marks(tmp_path):
 
 def test_headline_table_puts_each_method_beside_its_floor_and_earlier_runs(tmp_path):
     runs = tmp_path / "runs"
-    _finished_runs(runs, {"tac_manual": 0.6, "tac_manual+minibatch4": 0.4, "tac_keypoints_axes-init-demos": 0.95})
+    _finished_runs(runs, {"tac_manual": 0.6, "tac_manual_minibatch4": (0.4, {"method": "tac_manual", **PER_PROCESS}),
+                          "tac_keypoints_axes_from_clone_demos": (0.95, {"method": "tac_keypoints_axes", **FROM_CLONE})})
     rnd = tmp_path / "random" / "TAC-BlockTumble-v1"
     rnd.mkdir(parents=True)
     (rnd / "tac_manual.json").write_text(json.dumps({"env_id": "TAC-BlockTumble-v1", "method": "tac_manual", "success_rate": 0.2,
@@ -72,3 +85,61 @@ def test_default_evaluation_interval():
 
     assert train_ppo.default_eval_every(500_000) == 50_000 and train_ppo.default_eval_every(1_000_000) == 100_000
     assert train_ppo.default_eval_every(100_000) == 25_000  # a button run: 4 evaluations, not 10
+
+
+def _report(tmp_path, runs, **kw):
+    return report.main(report.Args(**{**dict(run_dir=[runs], out=tmp_path / "out", sampled_dir=None, clone_dir=None, random_dir=None,
+                                             keep_committed=False), **kw}))
+
+
+def test_runs_are_grouped_by_their_config_not_by_their_name(tmp_path):
+    runs = tmp_path / "runs"
+    _finished_runs(runs, {"manual_lr1e3": (0.3, {"method": "tac_manual", "learning_rate": 1e-3}),  # a free name
+                          "tac_keypoints_axes": (0.7, {"method": "tac_keypoints_axes", "init_from": "bc.zip", "obs_norm": "none"})})
+    # a run whose config predates exp_name: its folder names it; None means the task's preset
+    d = runs / "TAC-BlockTumble-v1" / "tac_manual+obs_raw" / "seed0"
+    d.mkdir(parents=True)
+    (d / "eval.json").write_text(json.dumps(_evals([(50_000, 0.5, 0.6)])))
+    (d / "state.json").write_text(json.dumps({"finished": True}))
+    (d / "config.json").write_text(json.dumps({"env_id": "TAC-BlockTumble-v1", "method": "tac_manual", "obs_norm": "none", "tag": "obs_raw",
+                                               "ent_coef": None, "priority_levels": None}))
+    block = _report(tmp_path, runs)["TAC-BlockTumble-v1"]
+    assert block["manual_lr1e3"]["method"] == "tac_manual" and block["manual_lr1e3"]["settings"] == {"learning_rate": 1e-3}
+    assert block["tac_manual+obs_raw"]["settings"] == {"obs_norm": "none"} and block["tac_manual+obs_raw"]["sampled"]["mean"] == 0.6
+    assert block["tac_keypoints_axes"]["settings"] == {"obs_norm": "none", "init_from": True}
+    text = (tmp_path / "out" / "table.md").read_text()
+    scratch, clone = text.split("PPO started from a behaviour clone")
+    assert "| TAC-BlockTumble-v1 | manual_lr1e3 | 0.300 (0.000) |" in scratch  # a tac_manual variant
+    assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | 0.700 (0.000) |" in clone  # from a clone whatever its name
+    assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | not run |" in scratch
+    copy = json.loads((tmp_path / "out" / "runs" / "TAC-BlockTumble-v1" / "manual_lr1e3" / "seed0.json").read_text())
+    assert copy["config"]["learning_rate"] == 1e-3 and copy["evals"][-1]["success_rate"] == 0.3  # the copy keeps the config
+
+
+def test_a_group_is_one_configuration_and_one_run_per_name_and_seed(tmp_path):
+    runs = tmp_path / "runs"
+    _finished_runs(runs, {"probe": (0.3, {"method": "tac_manual"})})
+    _finished_runs(runs, {"probe": (0.4, {"method": "tac_manual", "minibatch_size": 60})}, seed=1)
+    with pytest.raises(ValueError, match=r"'probe' holds runs of two configurations: minibatch_size=None in .*seed0, "
+                                         r"minibatch_size=60 in .*seed1; give them their own --exp-name"):
+        _report(tmp_path, runs)
+    other = tmp_path / "runs2"
+    _finished_runs(runs, {"tac_manual": 0.5})
+    _finished_runs(other, {"tac_manual": 0.6})
+    with pytest.raises(ValueError, match=r"runs/TAC-BlockTumble-v1/tac_manual/seed0 and .*runs2/TAC-BlockTumble-v1/tac_manual/seed0 are both "
+                                         r"run seed0 of TAC-BlockTumble-v1 'tac_manual'"):
+        _report(tmp_path, runs, run_dir=[runs, other])
+
+
+def test_committed_copies_need_their_config(tmp_path):
+    runs = tmp_path / "runs"
+    _finished_runs(runs, {"tac_manual": 0.5})
+    _report(tmp_path, runs)
+    summary = _report(tmp_path, tmp_path / "gone", keep_committed=True)  # the run folder is gone, its copy reports it
+    assert summary["TAC-BlockTumble-v1"]["tac_manual"]["mean"] == 0.5
+    old = tmp_path / "out" / "runs" / "TAC-BlockTumble-v1" / "tac_manual+minibatch4" / "seed0.json"
+    old.parent.mkdir(parents=True)
+    old.write_text(json.dumps(_evals([(50_000, 0.4, 0.4)])))  # a bare history under a label, from before the conversion
+    with pytest.raises(ValueError, match=r"tac_manual\+minibatch4/seed0\.json is an evaluation history without its run's config .*"
+                                         r"python scripts/convert_results_to_exp_names\.py"):
+        _report(tmp_path, tmp_path / "gone", keep_committed=True)

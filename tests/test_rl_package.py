@@ -17,15 +17,16 @@ def test_old_module_paths_name_the_same_objects():
     import tac_maniskill.training as training
     import tac_maniskill.vec_env as vec_env
     from tac_maniskill.keypoints import provider
-    from tac_maniskill.rl import envs, evaluation, hold, labels, ppo_with_demos, presets, runs
+    from tac_maniskill.rl import envs, evaluation, hold, ppo_with_demos, presets, runs
     from tac_maniskill.rl import obs_norm as rl_obs_norm
     from tac_maniskill.rl import ppo_diagnostics as rl_ppo_diagnostics
     from tac_maniskill.rl import vec_env as rl_vec_env
 
     assert training.make_policy_env is envs.make_policy_env and training.env_factory is envs.env_factory
     assert training.HoldAction is hold.HoldAction and training.evaluate_policy is evaluation.evaluate_policy
-    assert training.PAPER_PPO is presets.PAPER_PPO and training.method_label is labels.method_label
+    assert training.PAPER_PPO is presets.PAPER_PPO and training.rollout_n_steps is presets.rollout_n_steps
     assert training.prepare_run_dir is runs.prepare_run_dir and training.write_json is runs.write_json
+    assert not hasattr(training, "method_label")  # runs are named by --exp-name and grouped by config, not by a parsed label
     assert obs_norm.RunningObsNorm is rl_obs_norm.RunningObsNorm
     assert ppo_diagnostics.UpdateDiagnostics is rl_ppo_diagnostics.UpdateDiagnostics
     assert demo_ppo.PPOWithDemos is ppo_with_demos.PPOWithDemos

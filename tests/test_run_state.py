@@ -58,7 +58,7 @@ def test_train_ppo_corrupt_state_then_resume_from_the_checkpoint(tmp_path):
     train_ppo = _load("train_ppo")
     kw = dict(env_id="TAC-ButtonPress-v1", method="ee_space", total_steps=240, num_envs=1, run_dir=tmp_path,
               checkpoint_every=120, eval_every=240, eval_variations=1, rollout_envs=1, eval_sampled=False)
-    out = train_ppo.main(train_ppo.Args(**kw))
+    out = train_ppo.main(train_ppo.Args.for_task(**kw))
     state_path = out / "state.json"
     # a run cut off after its first evaluation: the checkpoint is intact, state.json is not
     (out / "final.json").unlink()
@@ -67,9 +67,9 @@ def test_train_ppo_corrupt_state_then_resume_from_the_checkpoint(tmp_path):
     for resume in (False, True):
         path = re.escape(str(state_path))
         with pytest.raises(CorruptRunFile, match=rf"{path} \(the run's progress\) is corrupt: .*--force.*delete {path} and pass --resume"):
-            train_ppo.main(train_ppo.Args(**kw, resume=resume))
+            train_ppo.main(train_ppo.Args.for_task(**kw, resume=resume))
     state_path.unlink()
-    out = train_ppo.main(train_ppo.Args(**{**kw, "total_steps": 360}, resume=True))
+    out = train_ppo.main(train_ppo.Args.for_task(**{**kw, "total_steps": 360}, resume=True))
     state = json.loads(state_path.read_text())
     assert state["finished"] and state["timesteps"] == 360
     assert [e["env_steps"] for e in state["evals"]] == [240, 360]  # the history before the loss survives

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -25,7 +26,7 @@ def small_args(tmp_path: Path, **kw) -> train_ppo.Args:
     base = dict(env_id="TAC-ButtonPress-v1", method="ee_space", total_steps=480, num_envs=1, run_dir=tmp_path,
                 checkpoint_every=120, eval_every=480, eval_variations=1, rollout_envs=1)  # 120-sample updates: quick
     base.update(kw)
-    return train_ppo.Args(**base)
+    return train_ppo.Args.for_task(**base)
 
 
 def test_bad_inputs(tmp_path):
@@ -47,9 +48,15 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, learning_rate=0.0))
     with pytest.raises(ValueError, match="ent_coef=-0.1"):
         train_ppo.main(small_args(tmp_path, ent_coef=-0.1))
-    with pytest.raises(ValueError, match="--tag 'a/b': allowed 1-40 letters"):
+    with pytest.raises(ValueError, match="--exp-name 'a/b': allowed 1-80 letters"):
+        train_ppo.main(small_args(tmp_path, exp_name="a/b"))
+    with pytest.raises(ValueError, match=r"--exp-name 'ee_space\+a/b': allowed"):  # the deprecated --tag names <method>+<tag>
         train_ppo.main(small_args(tmp_path, tag="a/b"))
-    assert not any(tmp_path.rglob("state.json"))  # nothing written for a bad tag
+    with pytest.raises(ValueError, match="--exp-name 'tac_manual' is the default name of method tac_manual's runs"):
+        train_ppo.main(small_args(tmp_path, exp_name="tac_manual"))
+    with pytest.raises(ValueError, match="give one"):
+        train_ppo.main(small_args(tmp_path, exp_name="a", tag="b"))
+    assert not any(tmp_path.rglob("state.json"))  # nothing written for a bad name
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="needs a CUDA GPU"):
             train_ppo.main(small_args(tmp_path, sim_backend="physx_cuda"))
@@ -78,13 +85,13 @@ def test_default_update_is_the_papers_on_any_number_of_processes(tmp_path):
     from tac_maniskill.rl.envs import env_factory
 
     for num_envs in (1, 2, 3):
-        assert train_ppo.update_sizes(train_ppo.Args(env_id="TAC-BlockTumble-v1", num_envs=num_envs)) == {
+        assert train_ppo.update_sizes(train_ppo.Args.for_task("TAC-BlockTumble-v1", num_envs=num_envs)) == {
             "n_steps_per_env": 2400 // num_envs, "samples": 2400, "minibatch": 80}
-        assert train_ppo.update_sizes(train_ppo.Args(env_id="TAC-DoorOpen-v1", num_envs=num_envs))["minibatch"] == 120
-    assert train_ppo.update_sizes(train_ppo.Args(env_id="TAC-DoorOpen-v1", num_envs=4))["samples"] == 4800
+        assert train_ppo.update_sizes(train_ppo.Args.for_task("TAC-DoorOpen-v1", num_envs=num_envs))["minibatch"] == 120
+    assert train_ppo.update_sizes(train_ppo.Args.for_task("TAC-DoorOpen-v1", num_envs=4))["samples"] == 4800
     for env_id, samples, minibatch in (("TAC-BlockTumble-v1", 2400, 80), ("TAC-DoorOpen-v1", 4800, 120)):
         venv = DummyVecEnv([env_factory(env_id=env_id, method="tac_manual", split="train")])
-        model = train_ppo.make_model(train_ppo.Args(env_id=env_id, method="tac_manual", num_envs=1), venv)
+        model = train_ppo.make_model(train_ppo.Args.for_task(env_id, method="tac_manual", num_envs=1), venv)
         assert (model.n_steps * model.n_envs, model.batch_size, model.n_epochs) == (samples, minibatch, 4)
         venv.close()
     out = train_ppo.main(small_args(tmp_path, rollout_envs=2, total_steps=240, eval_every=240))
@@ -106,9 +113,11 @@ def test_rollout_matches_the_papers_parallel_envs(tmp_path):
 def test_minibatch_size_overrides_the_papers_split(tmp_path):
     from stable_baselines3 import PPO
 
-    out = train_ppo.main(small_args(tmp_path, minibatch_size=60, total_steps=240, eval_every=240))
-    assert out.parent.name.endswith("-mb60")  # filed apart from the paper-split runs
+    out = train_ppo.main(small_args(tmp_path, minibatch_size=60, total_steps=240, eval_every=240, exp_name="ee_space_mb60"))
+    assert out.parent.name == "ee_space_mb60"  # filed apart from the paper-split runs by its name
     assert json.loads((out / "final.json").read_text())["minibatch_size"] == 60  # shipped beside the policy by ship.py
+    config = json.loads((out / "config.json").read_text())
+    assert (config["exp_name"], config["minibatch_size"], config["method"]) == ("ee_space_mb60", 60, "ee_space")
     model = PPO.load(out / "final.zip", device="cpu")
     assert model.n_steps == 120 and model.batch_size == 60  # the paper's split of 120 samples would be 4
 
@@ -141,11 +150,11 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     import ship
 
     monkeypatch.setattr(ship, "assets_dir", lambda: tmp_path / "assets")
-    dest = ship.main(ship.Args(kind="policy", run=out, name="test"))
+    dest = ship.main(ship.Policy(run=out, name="test"))
     assert dest.name == "TAC-ButtonPress-v1_ee_space_test.zip" and dest.stat().st_size > 1000
     assert json.loads(dest.with_suffix(".json").read_text())["env_id"] == "TAC-ButtonPress-v1"
     with pytest.raises(ValueError, match="not a finished run"):
-        ship.main(ship.Args(kind="policy", run=tmp_path / "nothing"))
+        ship.main(ship.Policy(run=tmp_path / "nothing"))
     summary = report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results"))
     assert summary["TAC-ButtonPress-v1"]["ee_space"]["seeds"] == 1
     assert summary["TAC-ButtonPress-v1"]["ee_space"]["sampled"] == {
@@ -175,7 +184,7 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
         "eval_keypoints": "descriptor", "demos_kept": 40, "demo_steps": 4000, "success_rate": 1.0}))
     report.main(report.Args(run_dir=tmp_path, out=tmp_path / "results", sampled_dir=tmp_path / "sampled", clone_dir=clones))
     block_clones = json.loads((tmp_path / "results" / "clones.json").read_text())["TAC-BlockTumble-v1"]
-    assert block_clones["tac_keypoints_axes-L1, descriptor keypoints"]["seeds"] == 1
+    assert block_clones["tac_keypoints_axes, 1 priority level, descriptor keypoints"]["seeds"] == 1
     door_clones = json.loads((tmp_path / "results" / "clones.json").read_text())["TAC-DoorOpen-v1"]
     assert list(door_clones) == ["tac_keypoints_axes, descriptor keypoints, two-level plan"]
     c = block_clones["tac_keypoints_axes, descriptor keypoints"]
@@ -223,52 +232,81 @@ def test_kill_and_resume_loses_at_most_one_checkpoint_interval(tmp_path):
     assert state["finished"] and state["timesteps"] == 1440
 
 
-def test_method_labels_file_ground_truth_runs_apart():
-    from tac_maniskill.rl.labels import method_label, parse_method_label
+def test_run_folders_are_named_by_exp_name_not_by_their_settings():
+    """runs/<env id>/<exp name>/seed<k>: the method by default whatever the settings, --exp-name
+    otherwise; the deprecated --tag names <method>+<tag> (the folders it made before)."""
+    from tac_maniskill.rl.runs import check_exp_name
 
-    assert method_label("tac_keypoints_axes") == "tac_keypoints_axes"
-    assert method_label("tac_keypoints_axes", "ground_truth") == "tac_keypoints_axes-ground_truth"
-    assert method_label("tac_manual", "ground_truth") == "tac_manual" == method_label("tac_manual", "descriptor")
-    assert parse_method_label("tac_keypoints-ground_truth") == ("tac_keypoints", "ground_truth", None, False, False, None, False, None)
-    assert parse_method_label("tac_keypoints_axes") == ("tac_keypoints_axes", "descriptor", None, False, False, None, False, None)
-    assert parse_method_label("ee_space") == ("ee_space", "ground_truth", None, False, False, None, False, None)
-    label = method_label("tac_keypoints_axes", "ground_truth:top_center_2", "TAC-BlockTumble-v1", 1)
-    assert label == "tac_keypoints_axes-ground_truth:top_center_2-L1"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:top_center_2", 1, False, False, None, False, None)
-    label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True)
-    assert label == "tac_keypoints_axes-ground_truth-L1-norm"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, None, False, None)
-    assert parse_method_label("ee_space-norm") == ("ee_space", "ground_truth", None, True, False, None, False, None)
-    assert method_label("tac_manual", env_id="TAC-BlockTumble-v1", priority_levels=2) == "tac_manual"  # the block's default
-    label = method_label("tac_keypoints_axes", "ground_truth:handle_top", init=True)
-    assert label == "tac_keypoints_axes-ground_truth:handle_top-init"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth:handle_top", None, False, True, None, False, None)
-    assert parse_method_label("tac_manual-init").init and not parse_method_label("tac_manual-init").normalize
-    assert parse_method_label("tac_manual").minibatch_size is None  # the paper's split
-    label = method_label("tac_keypoints_axes", "ground_truth", "TAC-BlockTumble-v1", 1, normalize=True, minibatch_size=60)
-    assert label == "tac_keypoints_axes-ground_truth-L1-mb60-norm"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "ground_truth", 1, True, False, 60, False, None)
-    assert parse_method_label("ee_space-mb120-init") == ("ee_space", "ground_truth", None, False, True, 120, False, None)
-    label = method_label("tac_keypoints_axes", init=True, demos=True)
-    assert label == "tac_keypoints_axes-init-demos"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "descriptor", None, False, True, None, True, None)
-    assert not parse_method_label("tac_keypoints_axes-init").demos
-    label = method_label("tac_keypoints_axes", init=True, demos=True, tag="two_level")
-    assert label == "tac_keypoints_axes-init-demos+two_level"
-    assert parse_method_label(label) == ("tac_keypoints_axes", "descriptor", None, False, True, None, True, "two_level")
-    assert parse_method_label("ee_space+lr5e5").tag == "lr5e5" and parse_method_label("ee_space").tag is None
-    for bad in ("", "two-level", "a b", "x" * 41):
-        with pytest.raises(ValueError, match="--tag"):
-            method_label("tac_manual", tag=bad)
-    with pytest.raises(ValueError, match="--tag 'two-level'"):
-        parse_method_label("tac_manual+two-level")
-    with pytest.raises(ValueError, match="unknown method 'sac'"):
-        parse_method_label("sac")
-    with pytest.raises(ValueError, match="only"):
-        parse_method_label("ee_space-descriptor")
-    assert train_ppo.run_path(train_ppo.Args(method="tac_keypoints", keypoints="ground_truth")).parts[-2] == "tac_keypoints-ground_truth"
-    assert train_ppo.run_path(train_ppo.Args(method="tac_manual", init_from=Path("bc.zip"))).parts[-2] == "tac_manual-init"
-    assert train_ppo.run_path(train_ppo.Args(method="tac_manual", tag="lr5e5")).parts[-2] == "tac_manual+lr5e5"
+    def folder(**kw):
+        return train_ppo.run_path(train_ppo.Args.for_task(**kw)).relative_to("runs").parts
+
+    assert folder(method="tac_keypoints_axes") == ("TAC-ButtonPress-v1", "tac_keypoints_axes", "seed0")
+    assert folder(method="tac_keypoints", keypoints="ground_truth")[1] == "tac_keypoints"  # settings do not rename it
+    assert folder(method="tac_manual", init_from=Path("bc.zip"), minibatch_size=60, priority_levels=3)[1] == "tac_manual"
+    assert folder(env_id="TAC-DoorOpen-v1", method="tac_manual", seed=4, exp_name="manual_lr5e5") == ("TAC-DoorOpen-v1", "manual_lr5e5", "seed4")
+    assert folder(method="tac_manual", tag="obs_raw")[1] == "tac_manual+obs_raw"
+    for good in ("two-level", "tac_keypoints_axes_from_clone", "tac_manual+obs_raw", "a.b", "x" * 80):
+        assert check_exp_name(good) == good
+    for bad in ("", "a b", "x" * 81, "a/b", "../up", "-x", ".hidden", "random_tac_manual"):
+        with pytest.raises(ValueError, match="--exp-name"):
+            check_exp_name(bad)
+
+
+def test_a_config_json_gives_back_the_runs_arguments():
+    """What labels used to encode (provider, priority levels, minibatch, init, demos, tag) is in
+    config.json; Args.from_config reads it back, old configs' None meaning the task's preset."""
+    args = train_ppo.Args.for_task("TAC-BlockTumble-v1", method="tac_keypoints_axes", keypoints="ground_truth:top_center_2", priority_levels=1,
+                                   minibatch_size=60, init_from=Path("bc.zip"), demos=Path("bc.demos.npz"), exp_name="single", seed=2)
+    config = {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()} | {"update": {"samples": 2400}}
+    assert train_ppo.Args.from_config(config) == args
+    # a config written before the presets were resolved (None), before exp_name and obs_norm existed, with retired keys
+    old = {"env_id": "TAC-DoorOpen-v1", "method": "tac_manual", "seed": 1, "total_steps": None, "priority_levels": None, "ent_coef": None,
+           "learning_rate": None, "normalize": False, "tag": None}
+    back = train_ppo.Args.from_config(old)
+    assert back == train_ppo.Args.for_task("TAC-DoorOpen-v1", method="tac_manual", seed=1)
+    assert (back.total_steps, back.priority_levels, back.ent_coef, back.learning_rate) == (1_000_000, 2, 0.01, 2.5e-4)
+    assert back.exp_name is None and train_ppo.exp_name(back) == "tac_manual"
+    # a Python caller gets the presets of the task it names, as the command line does
+    assert train_ppo.Args(env_id="TAC-DoorOpen-v1", method="tac_manual") == train_ppo.cli(["--env-id", "TAC-DoorOpen-v1", "--method", "tac_manual"])
+
+
+def test_resume_accepts_the_config_it_wrote_before_and_refuses_a_changed_setting(tmp_path):
+    class Venv:
+        closed = False
+
+        def close(self):
+            self.closed = True
+
+    saved = {"env_id": "TAC-BlockTumble-v1", "method": "tac_manual", "seed": 0, "total_steps": 500000, "keypoints": "descriptor",
+             "priority_levels": None, "ent_coef": None, "learning_rate": None, "rollout_envs": 20, "minibatch_size": None,
+             "reward_norm": True, "obs_norm": "running", "tag": None, "update": {"samples": 2400, "minibatch": 80}}
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    grid = train_ppo.cli(["--env-id", "TAC-BlockTumble-v1", "--method", "tac_manual", "--seed", "0", "--num-envs", "1",
+                          "--checkpoint-every", "10000", "--resume"])
+    train_ppo._check_resume_config(grid, tmp_path, Venv())  # the from-scratch grid's command resumes its runs
+    for key, value in (("obs_norm", "none"), ("ent_coef", 0.0), ("priority_levels", 1), ("method", "tac_keypoints")):
+        venv = Venv()
+        with pytest.raises(ValueError, match=rf"--resume of .*: it was run with {key}=.*give the new setting its own --exp-name"):
+            train_ppo._check_resume_config(dataclasses.replace(grid, **{key: value}), tmp_path, venv)
+        assert venv.closed
+
+
+def test_command_line_defaults_are_the_named_tasks_presets(capsys):
+    door = train_ppo.cli(["--env-id", "TAC-DoorOpen-v1", "--method", "tac_manual"])
+    assert (door.total_steps, door.priority_levels, door.ent_coef, door.learning_rate) == (1_000_000, 2, 0.01, 2.5e-4)
+    button = train_ppo.cli(["--method=ee_space", "--total-steps", "30000"])
+    assert (button.env_id, button.total_steps, button.priority_levels) == ("TAC-ButtonPress-v1", 30000, 1)
+    assert train_ppo.cli(["--env_id=TAC-BlockTumble-v1"]).total_steps == 500_000
+    for argv, bad in ((["--env-id", "TAC-Juggle-v1"], "TAC-Juggle-v1"), (["--method", "sac"], "sac"), (["--obs-norm", "batch"], "batch")):
+        with pytest.raises(SystemExit) as e:
+            train_ppo.cli(argv)
+        assert e.value.code == 2
+        err = capsys.readouterr().err
+        assert f"invalid choice '{bad}'" in err and "Expected one of" in err
+    with pytest.raises(SystemExit):
+        train_ppo.cli(["--env-id", "TAC-DoorOpen-v1", "--help"])
+    out = capsys.readouterr().out
+    assert "(default: 1000000)" in out and "--exp-name" in out
 
 
 def test_action_log_records_what_the_simulator_was_asked_and_replays(tmp_path):

@@ -6,8 +6,7 @@
 - :mod:`~tac_maniskill.rl.vec_env`: a batched ManiSkill env as an SB3 VecEnv;
 - :mod:`~tac_maniskill.rl.evaluation`: held-out evaluation;
 - :mod:`~tac_maniskill.rl.presets`: the paper's PPO settings (Table III) and update sizes;
-- :mod:`~tac_maniskill.rl.runs`: run folders and their JSON files;
-- :mod:`~tac_maniskill.rl.labels`: the label a run is filed under;
+- :mod:`~tac_maniskill.rl.runs`: run folders (``<run dir>/<env id>/<exp name>/seed<k>``) and their JSON files;
 - :mod:`~tac_maniskill.rl.checkpoints`: the run metadata recorded with a checkpoint;
 - :mod:`~tac_maniskill.rl.obs_norm`: observation normalisation inside the policy;
 - :mod:`~tac_maniskill.rl.ppo_diagnostics`: gradient diagnostics of a PPO update;

@@ -1,7 +1,23 @@
-"""A training run's folder: made ready (refused, resumed or started over) and its JSON files,
-written atomically and read with errors that name the file and what to do."""
+"""A training run's folder, ``<run dir>/<env id>/<exp name>/seed<k>``: its name checked, made
+ready (refused, resumed or started over), and its JSON files, written atomically and read with
+errors that name the file and what to do."""
 
 from __future__ import annotations
+
+
+#: what a run's name (``train_ppo --exp-name``, its folder) may hold
+EXP_NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_.+:-]{0,79}"
+
+
+def check_exp_name(name: str) -> str:
+    """A run's name (``train_ppo --exp-name``): it names the run's folder, so 1-80 letters,
+    digits and ``_ . + : -``, starting with a letter or digit; ``random_*`` is the report's."""
+    import re
+
+    if not re.fullmatch(EXP_NAME_PATTERN, name) or name.startswith("random_"):
+        raise ValueError(f"--exp-name {name!r}: allowed 1-80 letters, digits, '_', '.', '+', ':' or '-', starting with a letter or "
+                         f"digit and not with 'random_' (it names the run's folder)")
+    return name
 
 
 class CorruptRunFile(ValueError):
