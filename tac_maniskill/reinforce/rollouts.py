@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -151,14 +151,16 @@ class WorkerResult:
     episodes: list[dict] = field(default_factory=list)
     sum_rg: Optional[np.ndarray] = None  #: Σ R_n g_n (float32), with gradients
     sum_g: Optional[np.ndarray] = None  #: Σ g_n
+    sum_rg_full: Optional[np.ndarray] = None  #: Σ R_full,n g_n with ``shadow_stall``: the returns of the episodes run to the end
     seconds: dict[str, float] = field(default_factory=dict)  #: reset / rebuild / psi / rollout / grad
 
 
 class RolloutWorker:
-    """Runs episodes of the frozen ``policy`` with ψθ's keypoint (see the module docstring).
-
-    ``settings``: ``env_id``, ``handle_family``, ``policy`` (path), ``object_cells``,
-    ``sampled_actions``, ``stall`` (a :class:`StallStop` or None), ``shadow_stall``."""
+    """Runs episodes of the frozen ``policy`` (an SB3 zip path) with ψθ's keypoint (see the
+    module docstring): training episodes in one kept env on the train split (its scene is
+    rebuilt every few resets), held-out ones each in a fresh env. ``stall``: the rule that ends
+    training episodes early (None: never); ``shadow_stall``: the rule only records where it
+    would have stopped (``baselines/bench_reinforce.py --check-stall``)."""
 
     def __init__(self, env_id: str, policy: str, handle_family: Optional[str] = None, object_cells: bool = False,
                  sampled_actions: bool = False, stall: Optional[StallStop] = None, shadow_stall: bool = False,
@@ -180,6 +182,7 @@ class RolloutWorker:
         if stall is not None and self.potential is None:
             raise ValueError(f"stall stops need a shaping potential; {env_id} has none (allowed {sorted(POTENTIALS)})")
         self._train_env = None
+        self._env("train", None)  # built once, up front (a first build costs seconds: renderer, assets)
 
     def _env(self, split: str, variation: Optional[int]):
         from tac_maniskill.rl.envs import make_policy_env
@@ -203,7 +206,7 @@ class RolloutWorker:
         self.provider.keep_graph = grad
         params = list(self.net.parameters())
         out = WorkerResult(seconds=dict(reset=0.0, rebuild=0.0, psi=0.0, rollout=0.0, grad=0.0, build=0.0))
-        sum_rg = sum_g = None
+        sum_rg = sum_g = sum_rg_full = None
         for spec in episodes:
             t0 = time.perf_counter()
             env, fresh = self._env(spec.split, spec.variation)
@@ -221,7 +224,8 @@ class RolloutWorker:
             out.seconds["rebuild" if rebuild else "reset"] += timings["reset"] - self.provider.seconds
             out.seconds["rollout"] += t_episode - timings["reset"]
             s = self.provider.last
-            ret = r["return"] if r.get("return_at_stop") is None or self.shadow_stall else r["return_at_stop"]
+            stopped = r.get("return_at_stop") is not None
+            ret = r["return_at_stop"] if stopped else r["return"]  # with shadow_stall, what a stopped episode would have scored
             ep = {"seed": spec.seed, "variation": spec.variation, "success": r["success"], "return": ret, "steps": r["steps"],
                   "cell": int(s.cells[0, 0]), "on_object": bool(s.on_object[0, 0]), "point": [round(float(x), 4) for x in s.points[0, 0]],
                   "rebuild": bool(rebuild)}
@@ -235,6 +239,8 @@ class RolloutWorker:
                 g = flat_grad(params)
                 sum_rg = ret * g if sum_rg is None else sum_rg + ret * g
                 sum_g = g.clone() if sum_g is None else sum_g + g
+                if self.shadow_stall:
+                    sum_rg_full = r["return"] * g if sum_rg_full is None else sum_rg_full + r["return"] * g
                 ep["logp"] = float(logp.detach())
                 self.provider.last_logits = None
                 out.seconds["grad"] += time.perf_counter() - t0
@@ -243,6 +249,7 @@ class RolloutWorker:
                 env.close()
         if grad and sum_g is not None:
             out.sum_rg, out.sum_g = sum_rg.numpy(), sum_g.numpy()
+            out.sum_rg_full = None if sum_rg_full is None else sum_rg_full.numpy()
         return out
 
     def close(self) -> None:
@@ -278,6 +285,7 @@ class RolloutPool:
     and returns the results in the list's order with the gradient sums added up."""
 
     def __init__(self, workers: int, threads: int = 1, **kwargs):
+        """``kwargs``: :class:`RolloutWorker`'s arguments."""
         if workers < 0:
             raise ValueError(f"workers={workers}: allowed >= 0 (0: in this process)")
         if kwargs.get("stall") is not None and not isinstance(kwargs["stall"], StallStop):
@@ -315,9 +323,10 @@ class RolloutPool:
             total.episodes += res.episodes
             for k, v in res.seconds.items():
                 total.seconds[k] = total.seconds.get(k, 0.0) + v
-            if res.sum_g is not None:
-                total.sum_rg = res.sum_rg if total.sum_rg is None else total.sum_rg + res.sum_rg
-                total.sum_g = res.sum_g if total.sum_g is None else total.sum_g + res.sum_g
+            for name in ("sum_rg", "sum_g", "sum_rg_full"):
+                mine, theirs = getattr(total, name), getattr(res, name)
+                if theirs is not None:
+                    setattr(total, name, theirs if mine is None else mine + theirs)
         return total
 
     def close(self) -> None:
@@ -340,6 +349,3 @@ class RolloutPool:
     def __exit__(self, *exc):
         self.close()
 
-
-def settings_dict(stall: Optional[StallStop]) -> Optional[dict]:
-    return None if stall is None else asdict(stall)

@@ -1,0 +1,143 @@
+"""Seconds per REINFORCE iteration, and where they go; and what the stall stop changes.
+
+    python baselines/bench_reinforce.py --out results/bench_reinforce.json
+    python baselines/bench_reinforce.py --check-stall --out results/reinforce/stall_check.json
+
+Times ``train_keypoints_reinforce.train_iteration`` itself (a fresh ψθ, as at the start of a
+run; after one untimed warm-up iteration, with the workers' envs built) for each case below, in two settings in the same run so that their ratio holds on a busy
+machine: ``baseline`` (one process, episodes to the end) and ``fast`` (``--workers`` processes,
+stall stops; the trainer's defaults). Prints and writes, per case and setting, seconds per
+iteration, policy steps per episode, the share of the workers' time spent in rollouts (policy +
+simulation), ψθ (rendering the camera and the forward pass at reset), its backward pass, scene
+rebuilds and plain resets, and the trainer's own share (update, bookkeeping).
+
+``--check-stall`` instead runs the episodes to the end with the rule in shadow mode and reports
+how often it would stop one, how often that episode still succeeded later (an episode the rule
+would have cost), the mean change of the return, and the cosine between the REINFORCE gradient
+from the stopped returns and from the full ones.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Optional
+
+import numpy as np
+import torch
+import tyro
+
+import train_keypoints_reinforce as T
+from tac_maniskill.reinforce.keypoint_net import KeypointNet
+from tac_maniskill.reinforce.reinforce import ReturnBaseline, gradient_from_sums, make_optimizer
+from tac_maniskill.reinforce.rollouts import RolloutPool
+
+#: case -> the trainer arguments it runs with (the frozen policies the shipped ψθ were learned for)
+CASES = {
+    "door_config_a": dict(env_id="TAC-DoorOpen-v1", handle_family="config_a", object_cells=True, sampled_actions=True,
+                          policy=Path("assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single.zip")),
+    "block": dict(env_id="TAC-BlockTumble-v1", object_cells=True,
+                  policy=Path("assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single.zip")),
+}
+
+
+@dataclass
+class Args:
+    cases: tuple[Literal["door_config_a", "block"], ...] = ("door_config_a", "block")
+    iterations: int = 1
+    """timed iterations per case and setting"""
+    workers: int = 2
+    episodes_per_iteration: int = 24
+    check_stall: bool = False
+    """run episodes to the end with the stall rule in shadow mode and measure what it changes"""
+    check_episodes: int = 48
+    policy: dict[str, Path] = field(default_factory=dict)
+    """per case, another frozen policy, e.g. door_config_a=runs/…/final.zip"""
+    out: Optional[Path] = None
+
+
+def trainer_args(args: Args, case: str, **over) -> T.Args:
+    kw = {**CASES[case], "episodes_per_iteration": args.episodes_per_iteration, **over}
+    if case in args.policy:
+        kw["policy"] = args.policy[case]
+    return T.Args(**kw)
+
+
+def time_setting(targs: T.Args, iterations: int) -> dict:
+    torch.manual_seed(0)
+    net = KeypointNet(1)
+    opt, sched = make_optimizer(net)
+    baseline = ReturnBaseline(targs.baseline)
+    with T.make_pool(targs) as pool:  # the workers build their envs before the first iteration
+        T.train_iteration(targs, pool, net, opt, sched, baseline, 0)  # warm-up, not timed
+        entries = [T.train_iteration(targs, pool, net, opt, sched, baseline, it) for it in range(1, 1 + iterations)]
+    seconds = float(np.mean([e["seconds"] for e in entries]))
+    worker = {k: float(np.sum([e["worker_s"].get(k, 0.0) for e in entries])) for k in entries[0]["worker_s"]}
+    busy = sum(worker.values())
+    n_ep = targs.episodes_per_iteration * iterations
+    trainer_s = float(np.sum([e["seconds"] - e["rollout_wall_s"] for e in entries]))
+    return {"seconds_per_iteration": round(seconds, 2), "workers": targs.workers, "stall_patience": targs.stall_patience,
+            "policy_steps_per_episode": round(sum(e["steps"] for e in entries) / n_ep, 1),
+            "stopped_episodes": int(sum(e.get("stopped", 0) for e in entries)), "success": float(np.mean([e["success"] for e in entries])),
+            "worker_share": {k: round(v / busy, 3) for k, v in worker.items()} if busy else {},
+            "worker_seconds": {k: round(v / iterations, 2) for k, v in worker.items()},
+            "trainer_share": round(trainer_s / float(np.sum([e["seconds"] for e in entries])), 3)}
+
+
+def check_stall(args: Args, case: str) -> dict:
+    targs = trainer_args(args, case)
+    kw = dict(env_id=targs.env_id, policy=str(targs.policy), handle_family=targs.handle_family, object_cells=targs.object_cells,
+              sampled_actions=targs.sampled_actions, stall=T.stall_rule(targs), shadow_stall=True)
+    torch.manual_seed(0)
+    net = KeypointNet(1)
+    specs = [s for it in range(-(-args.check_episodes // targs.episodes_per_iteration)) for s in T.iteration_specs(targs, it)][:args.check_episodes]
+    with RolloutPool(args.workers, threads=targs.threads, **kw) as pool:
+        res = pool.run(net, specs)
+    eps = res.episodes
+    stopped = [e for e in eps if e["stopped_at"] is not None]
+    r_stop = torch.tensor([e["return"] for e in eps], dtype=torch.float64)
+    r_full = torch.tensor([e["return_full"] for e in eps], dtype=torch.float64)
+    n = len(eps)
+    a1, c1 = ReturnBaseline(targs.baseline).affine(r_stop)
+    a2, c2 = ReturnBaseline(targs.baseline).affine(r_full)
+    g_stop = gradient_from_sums(torch.as_tensor(res.sum_rg), torch.as_tensor(res.sum_g), n, a1, c1)
+    g_full = gradient_from_sums(torch.as_tensor(res.sum_rg_full), torch.as_tensor(res.sum_g), n, a2, c2)
+    cos = float(torch.nn.functional.cosine_similarity(g_stop.double(), g_full.double(), dim=0))
+    return {"episodes": n, "stall_patience": targs.stall_patience, "stall_min_gain": targs.stall_min_gain,
+            "success": float(np.mean([e["success"] for e in eps])),
+            "stopped": len(stopped), "stopped_but_succeeded": int(sum(e["success"] for e in stopped)),
+            "policy_steps_per_episode_full": round(float(np.mean([e["steps"] for e in eps])), 1),
+            "policy_steps_per_episode_stopped": round(float(np.mean([e["stopped_at"] or e["steps"] for e in eps])), 1),
+            "mean_abs_return_change": round(float((r_stop - r_full).abs().mean()), 3),
+            "return_std": round(float(r_full.std()), 3), "gradient_cosine": round(cos, 4)}
+
+
+def main(args: Args) -> dict:
+    out: dict = {"machine": f"{platform.machine()} CPU, {torch.get_num_threads()} torch threads", "load_average_1min": None}
+    try:
+        import os
+
+        out["load_average_1min"] = round(os.getloadavg()[0], 2)
+    except OSError:
+        pass
+    for case in args.cases:
+        t0 = time.time()
+        if args.check_stall:
+            out[case] = check_stall(args, case)
+        else:
+            base = time_setting(trainer_args(args, case, workers=0, stall_patience=0), args.iterations)
+            fast = time_setting(trainer_args(args, case, workers=args.workers), args.iterations)
+            out[case] = {"baseline": base, "fast": fast, "ratio": round(base["seconds_per_iteration"] / fast["seconds_per_iteration"], 2)}
+        out[case]["bench_wall_s"] = round(time.time() - t0, 1)
+        print(case, json.dumps(out[case], indent=1))
+    if args.out is not None:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(out, indent=1) + "\n")
+    return out
+
+
+if __name__ == "__main__":
+    main(tyro.cli(Args))
