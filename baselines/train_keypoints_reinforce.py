@@ -113,9 +113,10 @@ def load_frozen_policy(args: Args):
     if meta["method"] != "tac_keypoints_axes":
         raise ValueError(f"policy {args.policy} uses method {meta['method']!r}; REINFORCE needs a tac_keypoints_axes policy")
     kp = str(meta.get("keypoints", ""))
-    names = kp.split(":", 1)[1].split(",") if kp.startswith("ground_truth:") else []
+    names = kp.split(":", 1)[1].split(",") if kp.startswith(("ground_truth:", "jittered:")) else []
     if len(names) != 1:
-        raise ValueError(f"policy {args.policy} was trained with keypoints {kp!r}; REINFORCE needs a single-keypoint policy (ground_truth:<name>)")
+        raise ValueError(f"policy {args.policy} was trained with keypoints {kp!r}; REINFORCE needs a single-keypoint policy "
+                         "(ground_truth:<name> or jittered:<name>)")
     from stable_baselines3 import PPO
 
     return PPO.load(args.policy, device="cpu"), meta
