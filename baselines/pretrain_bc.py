@@ -75,6 +75,8 @@ class Args:
     """train episodes per DAgger round (variations after the demonstrations', wrapping around)"""
     eval_variations: int = 15
     """held-out test variations the cloned policy is evaluated on (0: no evaluation)"""
+    keypoints: Optional[str] = None
+    """keypoint provider the plan runs with and the clone sees, e.g. jittered:handle_top (unset: the script's own, ground truth)"""
     eval_keypoints: Optional[str] = None
     """keypoint provider of that evaluation, e.g. descriptor (unset: the script's own, ground truth)"""
     seed: int = 0
@@ -112,8 +114,9 @@ def _check(args: Args) -> None:
         raise ValueError(f"--holdout {args.holdout}: allowed 0 <= holdout < 1")
     if args.learning_rate <= 0:
         raise ValueError(f"--learning-rate {args.learning_rate}: must be positive")
-    if args.eval_keypoints is not None:
-        check_keypoints(args.eval_keypoints, "--eval-keypoints")
+    for flag, value in (("--keypoints", args.keypoints), ("--eval-keypoints", args.eval_keypoints)):
+        if value is not None:
+            check_keypoints(value, flag)
     if args.out.suffix != ".zip":
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
@@ -254,6 +257,7 @@ def main(args: Args) -> dict:
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     _, keypoints = script_for(_script_args(args))
+    keypoints = args.keypoints or keypoints
     levels = args.priority_levels
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
