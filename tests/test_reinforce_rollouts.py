@@ -82,8 +82,10 @@ def test_shaping_potentials_are_the_tasks_reward_terms(env_id, task, keys, terms
 def test_stall_watch_fires_after_patience_steps_without_progress():
     watch = _StallWatch(StallStop(patience=3, min_gain=0.5), lambda i: i["door_angle"])
     seq = [0.0, 1.0, 1.2, 1.4, 1.3]  # +1.0 is progress; +0.2 steps are not
-    fired = [watch.stalled({"door_angle": x}) for x in seq]
+    rewards = [0.0, 0.8, 0.1, 0.0, -0.3]  # each step: its potential change plus -0.2, -0.1, -0.2, -0.2
+    fired = [watch.stalled({"door_angle": x}, r) for x, r in zip(seq, rewards)]
     assert fired == [False, False, False, False, True]
+    assert watch.rate() == pytest.approx((-0.1 - 0.2 - 0.2) / 3)  # the unshaped reward per step of the last 3
     with pytest.raises(ValueError, match="patience"):
         StallStop(patience=0)
     with pytest.raises(ValueError, match="min_gain"):
@@ -119,7 +121,7 @@ def test_worker_processes_give_the_in_process_results_and_gradient(block_policy)
     assert np.allclose(alone[0].sum_rg + alone[1].sum_rg, both.sum_rg, atol=1e-5)
     assert np.abs(both.sum_g).sum() > 0 and ev.sum_g is None and ev.episodes[0]["variation"] == 1
     assert "stopped_at" not in ev.episodes[0]  # held-out episodes run to the end
-    for e in both.episodes:  # a stopped episode's return is completed with the time penalty of the steps it skipped
+    for e in both.episodes:  # a stopped episode's return is completed with the unshaped reward of the steps it skipped
         if e["stopped_at"] is not None:
             assert e["return"] == pytest.approx(e["return_at_stop"]) and e["steps"] == e["stopped_at"] < 120
             assert e["return_at_stop"] < e["return_full"] or e["return_full"] < 0

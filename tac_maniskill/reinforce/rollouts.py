@@ -18,8 +18,8 @@ image (once to sample at reset, once more over the batch for the loss):
 * **Stall stops** (:class:`StallStop`). A training episode ends early once the task's shaping
   potential (:data:`POTENTIALS`, the potential the dense reward's shaping terms are differences
   of) has not beaten its best by ``min_gain`` for ``patience`` policy steps. Its return is
-  completed with the time penalty of the steps it skipped, i.e. scored as if it had stayed
-  stalled to the end; ``baselines/bench_reinforce.py --check-stall`` measures how often that
+  completed with the unshaped reward (time and force penalties) per step of the stalled
+  stretch for each step it skipped, i.e. scored as if it had stayed stalled to the end; ``baselines/bench_reinforce.py --check-stall`` measures how often that
   cuts an episode that would still have succeeded and how far the gradient moves.
 
 Episodes also end at success (ManiSkill's ``terminated``), as every episode here does.
@@ -69,17 +69,30 @@ class StallStop:
 
 
 class _StallWatch:
+    """Follows Φ per policy step; ``rate()``: the mean reward per step that was not shaping
+    (r_t − (Φ_t − Φ_{t−1}): the time penalty, the force penalty) over the stalled stretch."""
+
+    KEYS = ("tcp_to_handle", "handle_angle", "door_angle", "tcp_to_block", "tumble_angle")
+
     def __init__(self, rule: StallStop, potential: Callable[[dict], float]):
         self.rule, self.potential = rule, potential
         self.best, self.since = None, 0
+        self.phi: float | None = None
+        self.unshaped: list[float] = []
 
-    def stalled(self, info: dict) -> bool:
-        phi = _scalar(self.potential({k: _scalar(info[k]) for k in ("tcp_to_handle", "handle_angle", "door_angle", "tcp_to_block", "tumble_angle") if k in info}))
+    def stalled(self, info: dict, reward: float = 0.0) -> bool:
+        phi = _scalar(self.potential({k: _scalar(info[k]) for k in self.KEYS if k in info}))
+        if self.phi is not None:
+            self.unshaped = (self.unshaped + [reward - (phi - self.phi)])[-self.rule.patience:]
+        self.phi = phi
         if self.best is None or phi >= self.best + self.rule.min_gain:
             self.best, self.since = phi, 0
         else:
             self.since += 1
         return self.since >= self.rule.patience
+
+    def rate(self) -> float:
+        return float(np.mean(self.unshaped)) if self.unshaped else 0.0
 
 
 def policy_episode(env, policy, seed: int, sampled: bool, stall: Optional[StallStop] = None, potential=None,
@@ -89,7 +102,8 @@ def policy_episode(env, policy, seed: int, sampled: bool, stall: Optional[StallS
 
     Returns ``return``, ``success``, ``steps`` and, with a ``stall`` rule, ``stopped_at`` (the
     policy step it fired at, or None) and ``return_at_stop`` (the return up to then plus the
-    time penalty of the ``max_steps`` − stop steps skipped). ``shadow``: the rule only records
+    rewards the ``max_steps`` − stop steps skipped would have had in the stall: the mean
+    unshaped reward per step — time and force penalties — of the stalled stretch). ``shadow``: the rule only records
     where it would have stopped and the episode runs on (to measure the rule). ``timings``
     receives ``reset`` (s, the reset with what the keypoint provider does in it)."""
     if sampled:
@@ -108,10 +122,9 @@ def policy_episode(env, policy, seed: int, sampled: bool, stall: Optional[StallS
         ret += float(reward)
         success = success or bool(np.asarray(info.get("success", False)).item())
         done = bool(terminated or truncated)
-        if watch is not None and stopped_at is None and not done and watch.stalled(info):
+        if watch is not None and stopped_at is None and not done and watch.stalled(info, float(reward)):
             stopped_at = steps
-            time_per_step = _scalar(info["reward_time"]) * int(env.get_wrapper_attr("hold_steps"))
-            ret_at_stop = ret + time_per_step * max(0, (max_steps or steps) - steps)
+            ret_at_stop = ret + watch.rate() * max(0, (max_steps or steps) - steps)
             done = not shadow
     out = {"return": ret, "success": success, "steps": steps}
     if stall is not None:
