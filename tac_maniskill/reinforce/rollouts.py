@@ -277,18 +277,23 @@ def _worker_main(conn, kwargs: dict, threads: int) -> None:
 
     worker = RolloutWorker(**kwargs)
     conn.send("ready")
-    while True:
-        msg = conn.recv()
-        if msg is None:
-            worker.close()
-            conn.close()
-            return
-        try:
-            conn.send(("ok", worker.run(*msg)))
-        except Exception as e:  # the trainer re-raises it with the worker's traceback
-            import traceback
+    try:
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                return
+            try:
+                reply = ("ok", worker.run(*msg))
+            except Exception as e:  # the trainer re-raises it with the worker's traceback
+                import traceback
 
-            conn.send(("error", f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
+                reply = ("error", f"{type(e).__name__}: {e}\n{traceback.format_exc()}")
+            conn.send(reply)
+    except (EOFError, BrokenPipeError, ConnectionResetError):
+        return  # the trainer is gone (killed): stop instead of running on as an orphan
+    finally:
+        worker.close()
+        conn.close()
 
 
 class RolloutPool:
