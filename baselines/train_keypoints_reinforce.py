@@ -57,7 +57,7 @@ from tac_maniskill.reinforce.rollouts import EpisodeSpec, RolloutPool, StallStop
 from tac_maniskill.rl.checkpoints import checkpoint_metadata
 from tac_maniskill.rl.envs import make_policy_env
 from tac_maniskill.rl.runs import prepare_run_dir, write_json
-from tac_maniskill.tasks import ENV_IDS
+from tac_maniskill.tasks import ENV_IDS, task
 
 
 @dataclass
@@ -85,8 +85,8 @@ class Args:
     checkpoint_every: int = 1
     workers: int = 2
     """rollout worker processes (0: episodes in this process)"""
-    stall_patience: int = 40
-    """end a training episode after this many policy steps without progress (0: never)"""
+    stall_patience: Optional[int] = None
+    """end a training episode after this many policy steps without progress (0: never; default: the task's)"""
     stall_min_gain: float = 0.2
     """progress: the task's shaping potential beating its best by this much (reward units)"""
     run_dir: Path = Path("runs/reinforce")
@@ -94,6 +94,11 @@ class Args:
     threads: int = 1
     resume: bool = False
     force: bool = False
+
+
+    def __post_init__(self):
+        if self.stall_patience is None and self.env_id in ENV_IDS:
+            self.stall_patience = task(self.env_id).reinforce_stall_patience
 
 
 def run_path(args: Args) -> Path:

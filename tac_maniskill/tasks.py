@@ -35,6 +35,8 @@ class Task:
     refresh: str = "reset"  #: when the keypoint targets and object axes are read (``REFRESH_MODES``)
     default_gripper: str = "closed"  #: "open" or "closed": the gripper while no gripper controller acts
     keypoint_names: tuple[str, ...] = ()  #: the env's semantic keypoints, in ``kp0, kp1, ...`` order
+    #: REINFORCE: policy steps without progress after which a training episode stops (0: never)
+    reinforce_stall_patience: int = 0
     #: the paper's Table I: success on 15 held-out variations, (mean, std) over 5 seeds, per method
     paper: Mapping[str, tuple[float, float]] = field(default_factory=dict, hash=False)
 
@@ -57,6 +59,11 @@ class Task:
 # within 0.1 s).
 #
 # Budget: enough for discrete PPO from scratch.
+#
+# REINFORCE stall stops (tac_maniskill.reinforce.rollouts): measured on 48 episodes of a fresh ψθ
+# each (bench_reinforce.py --check-stall), on the block the stopped returns give the gradient
+# of the full ones (cosine 0.9997); on the door, where every such episode fails and the gradient
+# is the shaping terms', they do not (cosine -0.79), so the door runs its episodes to the end.
 REGISTRY: dict[str, Task] = {
     t.env_id: t
     for t in (
@@ -70,6 +77,7 @@ REGISTRY: dict[str, Task] = {
              gains={"f_d": 100.0, "k_f": 1.5e-4},  # 1.5 cm/step free; a 0.3 kg block tips at a few N
              refresh="policy_step", default_gripper="closed",
              keypoint_names=tuple(f"near_edge_{i}" for i in range(5)) + tuple(f"top_center_{i}" for i in range(5)),
+             reinforce_stall_patience=40,
              paper={"ee_space": (0.487, 0.26), "tac_manual": (0.96, 0.03), "tac_keypoints_axes": (0.932, 0.04)}),
         Task("TAC-DoorOpen-v1", task="door_open", family="door", default_group="simple",
              episode_policy_steps=240, priority_levels=2, ppo=PPOSettings(n_steps=240, ent_coef=0.01, n_minibatches=40),
