@@ -25,6 +25,11 @@ More views: ``--add-view`` annotates the object (``--variation``, ``--seed``) th
 all the views (``tac_maniskill.keypoints.reference.load_reference_views``)::
 
     python baselines/annotate_reference.py --family block --variation 3 --add-view
+
+Another variation group's training object: ``--handle-family`` (door) / ``--variation-group``
+(button, block), with an ``--out`` of its own (the provenance records the env kwargs)::
+
+    python baselines/annotate_reference.py --family door --handle-family varied --out assets/door_varied
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ import torch
 import tyro
 
 import tac_maniskill  # noqa: F401
-from tac_maniskill.keypoints.capture import FAMILIES, render_camera, set_robot_visible
+from tac_maniskill.keypoints.capture import FAMILIES, group_env_kwargs, render_camera, set_robot_visible
 from tac_maniskill.keypoints.reference import Reference, load_reference, project_to_pixels, reference_dir, save_reference
 
 
@@ -51,11 +56,14 @@ class Args:
     interactive: bool = False
     out: Path | None = None  #: default assets/<family>/
     add_view: bool = False  #: annotate a further view of <out>'s reference (see the module docstring) instead of replacing it
+    handle_family: str | None = None  #: door only: the variation group of the reference object (default: the family's, simple)
+    variation_group: str | None = None  #: button / block only: the variation group of the reference object (default: default)
 
 
-def render_reference(family: str, variation: int, seed: int, hide_robot: bool):
+def render_reference(family: str, variation: int, seed: int, hide_robot: bool, env_kwargs: dict | None = None):
     fam = FAMILIES[family]
-    env = gym.make(fam.env_id, obs_mode="state", split="train", variation=variation, **fam.env_kwargs)
+    env_kwargs = fam.env_kwargs if env_kwargs is None else env_kwargs
+    env = gym.make(fam.env_id, obs_mode="state", split="train", variation=variation, **env_kwargs)
     try:
         env.reset(seed=seed)
         u = env.unwrapped
@@ -72,7 +80,7 @@ def render_reference(family: str, variation: int, seed: int, hide_robot: bool):
             "names": list(u.keypoint_names),
             "object_axes": u.object_axes()[0].numpy(),
             "env_id": fam.env_id,
-            "env_kwargs": fam.env_kwargs,
+            "env_kwargs": env_kwargs,
         }
     finally:
         env.close()
@@ -137,7 +145,7 @@ def click_pixels(image: np.ndarray, names: list[str]) -> np.ndarray:
 
 
 def annotate(family: str, args: Args) -> Path:
-    r = render_reference(family, args.variation, args.seed, args.hide_robot)
+    r = render_reference(family, args.variation, args.seed, args.hide_robot, group_env_kwargs(family, args.handle_family, args.variation_group))
     pix, z, in_image, visible = project_to_pixels(r["keypoints"], r["K"], r["E"], r["depth"])
     provenance = {
         "env_id": r["env_id"], "env_kwargs": r["env_kwargs"], "split": "train", "variation": args.variation, "reset_seed": args.seed,
@@ -159,7 +167,10 @@ def annotate(family: str, args: Args) -> Path:
                              "is nearest to it (its straight projection when that pixel shows the point itself)",
                       **provenance,
                       "command": f"python baselines/annotate_reference.py --family {family} --variation {args.variation} --seed {args.seed}"
-                                 + (" --hide-robot" if args.hide_robot else "")}
+                                 + (" --hide-robot" if args.hide_robot else "")
+                                 + (f" --handle-family {args.handle_family}" if args.handle_family else "")
+                                 + (f" --variation-group {args.variation_group}" if args.variation_group else "")
+                                 + (f" --out {args.out}" if args.out else "")}
         for k in range(len(r["names"])):
             seen = float(r["depth"][pix[k, 1], pix[k, 0]])
             extra.append({"source": "projected", "world": [round(float(x), 5) for x in r["keypoints"][k]],

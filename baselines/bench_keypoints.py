@@ -7,6 +7,12 @@ takes "config_b" and each task's "varied" shape group, e.g. ``TAC-DoorOpen-v1/va
 each of its 15 test variations, ``--seeds`` resets (random object poses); per image the provider
 (``DescriptorKeypoints``, the shipped checkpoint and reference) finds the keypoints in the
 task's policy camera, and each is compared with the generator's semantic point (3D error, cm).
+``--checkpoint`` / ``--reference`` measure another model and reference of the groups' family,
+e.g. the door descriptors trained on the ``varied`` shapes::
+
+    python baselines/bench_keypoints.py --groups TAC-DoorOpen-v1/varied --checkpoint assets/descriptors/door_varied.pt \
+        --reference assets/door_varied --figure-suffix _varied_descriptors --out results/varied/descriptor_keypoints_door_varied_trained.json
+
 Per env id it prints and writes ``within_1cm``, ``within_2cm``, ``within_5cm`` (fractions of
 keypoints), ``median_cm``, ``ms_per_image`` (network + matching per 128x128 image, median, on
 ``--threads`` CPU threads; rendering excluded and reported as ``render_ms``), per-keypoint
@@ -66,6 +72,8 @@ class Args:
     first_variation: int = 0  #: variations first_variation .. first_variation + variations - 1 of the split
     checkpoint_dir: Path | None = None  #: default assets/descriptors
     reference_root: Path | None = None  #: default assets (reference in <root>/<family>/)
+    checkpoint: Path | None = None  #: one descriptor model for every group (groups of one family), e.g. assets/descriptors/door_varied.pt
+    reference: Path | None = None  #: one reference folder for every group (groups of one family), e.g. assets/door_varied
     views: bool = True  #: average the reference descriptors over the reference's more_views (--no-views: the first reference only)
     topk: int = 1
     mask: str = "keypoint_link"  #: where the argmin may land: keypoint_link | object | none (the provider's default first)
@@ -75,6 +83,7 @@ class Args:
     figures: bool = True
     figure_dir: Path = Path("results/keypoints")
     n_figure_images: int = 5
+    figure_suffix: str = ""  #: appended to each figure's name (e.g. _varied_descriptors: beside the shipped model's figure)
     update: bool = False  #: keep the groups already in --out and replace only those run now (e.g. after changing one family's reference)
 
 
@@ -104,8 +113,8 @@ def _oracle(cam: dict, gt: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
 def bench_group(label: str, args: Args):
     family, kwargs = GROUPS[label]
     env_id = label.split("/")[0]
-    ckpt = (args.checkpoint_dir / f"{family}.pt") if args.checkpoint_dir else None
-    ref = (args.reference_root / family) if args.reference_root else None
+    ckpt = args.checkpoint or ((args.checkpoint_dir / f"{family}.pt") if args.checkpoint_dir else None)
+    ref = args.reference or ((args.reference_root / family) if args.reference_root else None)
     provider = DescriptorKeypoints(family, checkpoint=ckpt, reference=ref, topk=args.topk, mask=args.mask, on_invalid="nan",
                                    surface_offset=args.surface_offset, axes=args.axes, views=args.views)
     names = provider.names
@@ -220,7 +229,8 @@ def figure(label: str, provider: DescriptorKeypoints, samples: list[dict], path:
 
 
 #: settings that change what a group's numbers mean: --update merges only into a file measured with the same ones
-SAME_SETTINGS = ("seeds", "variations", "split", "first_variation", "checkpoint_dir", "reference_root", "topk", "mask", "surface_offset", "axes")
+SAME_SETTINGS = ("seeds", "variations", "split", "first_variation", "checkpoint_dir", "reference_root", "checkpoint", "reference", "topk",
+                 "mask", "surface_offset", "axes")
 
 
 def main(args: Args) -> dict:
@@ -232,10 +242,14 @@ def main(args: Args) -> dict:
         differ = {k: (before[k], settings[k]) for k in SAME_SETTINGS if k in before and before[k] != settings[k]}
         if differ:
             raise SystemExit(f"--update: {args.out} was measured with other settings {differ} (old, now); write another --out")
-    results = {}
     for label in args.groups:
         if label not in GROUPS:
             raise SystemExit(f"unknown group {label!r}; allowed {list(GROUPS)}")
+    if (args.checkpoint or args.reference) and len({GROUPS[g][0] for g in args.groups}) > 1:
+        raise SystemExit(f"--checkpoint / --reference: one family's model and reference, but --groups {list(args.groups)} "
+                         f"span the families {sorted({GROUPS[g][0] for g in args.groups})}")
+    results = {}
+    for label in args.groups:
         t0 = time.time()
         r, samples, provider = bench_group(label, args)
         r["wall_s"] = round(time.time() - t0, 1)
@@ -247,7 +261,7 @@ def main(args: Args) -> dict:
         for name, kp in r["per_keypoint"].items():
             print(f"    {name:18s} within_2cm {kp['within_2cm']:.3f}  median {kp['median_cm']:.2f} cm   oracle median {r['oracle_per_keypoint'][name]['median_cm']:.2f} cm")
         if args.figures:
-            figure(label, provider, samples, args.figure_dir / f"{label.replace('/', '_').replace('TAC-', '')}.png")
+            figure(label, provider, samples, args.figure_dir / f"{label.replace('/', '_').replace('TAC-', '')}{args.figure_suffix}.png")
     for r in results.values():
         r["measured_with"] = {"groups": settings["groups"], "date": time.strftime("%Y-%m-%d")}
     if old is not None:

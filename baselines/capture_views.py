@@ -2,10 +2,13 @@
 
     python baselines/capture_views.py --family door            # -> data/multiview/door/
     python baselines/capture_views.py --family all --seed 0
+    python baselines/capture_views.py --family door --handle-family varied --n-objects 40 --out data/multiview_varied
 
 Each family: ``--n-objects`` training variations x ``--poses-per-object`` resets x
 ``--views-per-pose`` camera poses (view 0 is the task's policy camera). Deterministic given
-``--seed``. See ``tac_maniskill.keypoints.capture`` for the file format.
+``--seed``. ``--handle-family`` (door) / ``--variation-group`` (button, block) capture the
+training variations of another variation group (default: the family's own, the door's
+``simple`` handles and the others' ``default`` sizes). See ``tac_maniskill.keypoints.capture`` for the file format.
 """
 
 from __future__ import annotations
@@ -16,7 +19,7 @@ from pathlib import Path
 
 import tyro
 
-from tac_maniskill.keypoints.capture import FAMILIES, capture_family
+from tac_maniskill.keypoints.capture import FAMILIES, capture_family, group_env_kwargs
 
 
 @dataclass
@@ -28,14 +31,19 @@ class Args:
     views_per_pose: int = 12
     robot_visible_fraction: float = 0.5
     seed: int = 0
+    handle_family: str | None = None
+    """door only: the variation group to capture (simple, the default, complex, config_a, config_b, varied)"""
+    variation_group: str | None = None
+    """button / block only: the variation group to capture (default, the default, or varied)"""
 
 
 def main(args: Args) -> None:
     families = list(FAMILIES) if args.family == "all" else [args.family]
+    kwargs = {f: group_env_kwargs(f, args.handle_family, args.variation_group) for f in families}  # check all before capturing any
     for family in families:
         t0 = time.time()
         meta = capture_family(family, args.out / family, args.n_objects, args.poses_per_object, args.views_per_pose,
-                              args.robot_visible_fraction, args.seed)
+                              args.robot_visible_fraction, args.seed, env_kwargs=kwargs[family])
         n = sum(s["views"] for s in meta["scenes"])
         print(f"{family}: {len(meta['scenes'])} scenes, {n} views -> {args.out / family} ({time.time() - t0:.0f} s)")
 

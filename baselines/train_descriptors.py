@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import json
 import signal
+import sys
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -55,6 +56,7 @@ class Args:
     data: Path | None = None  #: default data/multiview/<family>
     run_dir: Path | None = None  #: default runs/descriptors/<family>
     export: Path | None = None  #: default assets/descriptors/<family>.pt
+    reference: Path | None = None  #: reference annotation folder for the keypoint metric (default assets/<family>/)
     iterations: int = 3000
     pairs_per_iteration: int = 4
     descriptor_dim: int = 8
@@ -186,7 +188,7 @@ def main(args: Args) -> Path:
     try:
         from tac_maniskill.keypoints.reference import load_reference
 
-        reference = load_reference(args.family)
+        reference = load_reference(args.reference if args.reference is not None else args.family, family=args.family)
     except (FileNotFoundError, ValueError):
         reference = None  # no reference annotated yet: correspondence metrics only
     torch.manual_seed(args.seed)
@@ -273,7 +275,7 @@ def main(args: Args) -> Path:
     final_eval = evaluate(net, data, reference)
     info = {"args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}, "iterations": it, "train_wall_s": round(wall, 1),
             "n_views": data.n_views, "n_scenes": len(data.scenes), "eval": final_eval, "torch": torch.__version__,
-            "command": f"python baselines/train_descriptors.py --family {args.family}"}
+            "command": "python baselines/train_descriptors.py " + (" ".join(sys.argv[1:]) or f"--family {args.family}")}
     net.eval()
     if it >= args.iterations or not stop["flag"]:
         save_checkpoint(export, net, args.family, info, half=True)

@@ -27,3 +27,27 @@ def test_projected_reference_and_added_views(tmp_path):
     annotate_reference.annotate("button", annotate_reference.Args(family="button", variation=2, out=out))
     again = load_reference(out)
     assert again.annotation["variation"] == 2 and again.more_views == ["views/v1_s0"]
+
+
+def test_reference_of_another_variation_group(tmp_path):
+    """--handle-family / --variation-group: the reference object comes from that group's train
+    split, and the annotation records the env kwargs and the command that made it."""
+    import pytest
+
+    from tac_maniskill.assets.variations import load_variations
+    from tac_maniskill.keypoints.capture import group_env_kwargs
+
+    out = tmp_path / "button_varied"
+    annotate_reference.annotate("button", annotate_reference.Args(family="button", variation=3, variation_group="varied", out=out))
+    ref = load_reference(out, family="button")
+    assert ref.annotation["env_kwargs"] == {"variation_group": "varied"}
+    assert "--variation-group varied" in ref.annotation["command"] and f"--out {out}" in ref.annotation["command"]
+    assert load_variations("button_press", "train", "varied")[3] != load_variations("button_press", "train", "default")[3]
+    assert group_env_kwargs("door", handle_family="varied") == {"handle_family": "varied"}
+    assert group_env_kwargs("block") is None
+    with pytest.raises(ValueError, match=r"--handle-family 'twisted': allowed \['simple', 'complex'"):
+        group_env_kwargs("door", handle_family="twisted")
+    with pytest.raises(ValueError, match="--handle-family is for the door"):
+        group_env_kwargs("block", handle_family="varied")
+    with pytest.raises(ValueError, match=r"--variation-group 'huge': allowed \['default', 'varied'\]"):
+        group_env_kwargs("block", variation_group="huge")

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Iterable
 
@@ -42,6 +42,7 @@ __all__ = [
     "render_camera",
     "sample_view_poses",
     "capture_family",
+    "group_env_kwargs",
     "load_scene",
     "list_scenes",
 ]
@@ -232,9 +233,12 @@ def capture_family(
     robot_visible_fraction: float = 0.5,
     seed: int = 0,
     progress: bool = True,
+    env_kwargs: dict | None = None,
 ) -> dict[str, Any]:
     """Capture ``n_objects`` training variations (indices 0..n-1 of the train split) x
-    ``poses_per_object`` resets x ``views_per_pose`` views into ``out_dir``; returns the meta."""
+    ``poses_per_object`` resets x ``views_per_pose`` views into ``out_dir``; returns the meta.
+    ``env_kwargs`` replace the family's (``FamilySpec.env_kwargs``), e.g. another variation
+    group (``{"handle_family": "varied"}``); the meta records the ones used."""
     import gymnasium as gym
     from tqdm import tqdm
 
@@ -243,6 +247,8 @@ def capture_family(
     if family not in FAMILIES:
         raise ValueError(f"unknown family {family!r}; allowed {sorted(FAMILIES)}")
     fam = FAMILIES[family]
+    if env_kwargs is not None:
+        fam = replace(fam, env_kwargs=dict(env_kwargs))
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng([seed, list(FAMILIES).index(family)])
@@ -280,6 +286,30 @@ def capture_family(
     }
     (out_dir / "meta.json").write_text(json.dumps(meta, indent=1) + "\n")
     return meta
+
+
+def group_env_kwargs(family: str, handle_family: str | None = None, variation_group: str | None = None) -> dict | None:
+    """The env kwargs that make the family's task env use another variation group: the door's
+    ``handle_family``, the button's and block's ``variation_group`` (None when neither is given:
+    the family's own, ``FamilySpec.env_kwargs``); ValueError naming the allowed groups."""
+    from tac_maniskill.assets.variations import TASK_GROUPS
+
+    task = FAMILIES[family].task
+    if handle_family is not None and variation_group is not None:
+        raise ValueError("--handle-family (door) and --variation-group (button, block): give one")
+    if handle_family is not None:
+        if family != "door":
+            raise ValueError(f"--handle-family is for the door, not the {family} family: use --variation-group")
+        if handle_family not in TASK_GROUPS[task]:
+            raise ValueError(f"--handle-family {handle_family!r}: allowed {list(TASK_GROUPS[task])}")
+        return {"handle_family": handle_family}
+    if variation_group is not None:
+        if family == "door":
+            raise ValueError("--variation-group is for the button and the block: the door takes --handle-family")
+        if variation_group not in TASK_GROUPS[task]:
+            raise ValueError(f"--variation-group {variation_group!r}: allowed {list(TASK_GROUPS[task])}")
+        return {"variation_group": variation_group}
+    return None
 
 
 def list_scenes(data_dir: Path) -> list[Path]:
