@@ -6,7 +6,7 @@
 Times ``train_keypoints_reinforce.train_iteration`` itself (a fresh ψθ, as at the start of a
 run; after one untimed warm-up iteration, with the workers' envs built) for each case below, in two settings in the same run so that their ratio holds on a busy
 machine: ``baseline`` (one process, episodes to the end) and ``fast`` (``--workers`` processes,
-stall stops; the trainer's defaults). Prints and writes, per case and setting, seconds per
+the task's stall stops or ``--stall-patience``; the trainer's defaults). Prints and writes, per case and setting, seconds per
 iteration, policy steps per episode, the share of the workers' time spent in rollouts (policy +
 simulation), ψθ (rendering the camera and the forward pass at reset), its backward pass, scene
 rebuilds and plain resets, and the trainer's own share (update, bookkeeping).
@@ -54,6 +54,8 @@ class Args:
     check_stall: bool = False
     """run episodes to the end with the stall rule in shadow mode and measure what it changes"""
     check_episodes: int = 48
+    stall_patience: Optional[int] = None
+    """the stall rule of the fast setting and of the check (default: the task's preset; the check uses 40 where that is off)"""
     policy: dict[str, Path] = field(default_factory=dict)
     """per case, another frozen policy, e.g. door_config_a=runs/…/final.zip"""
     out: Optional[Path] = None
@@ -89,6 +91,7 @@ def time_setting(targs: T.Args, iterations: int) -> dict:
 
 def check_stall(args: Args, case: str) -> dict:
     targs = trainer_args(args, case)
+    targs.stall_patience = args.stall_patience or targs.stall_patience or 40
     kw = dict(env_id=targs.env_id, policy=str(targs.policy), handle_family=targs.handle_family, object_cells=targs.object_cells,
               sampled_actions=targs.sampled_actions, stall=T.stall_rule(targs), shadow_stall=True)
     torch.manual_seed(0)
@@ -129,7 +132,8 @@ def main(args: Args) -> dict:
             out[case] = check_stall(args, case)
         else:
             base = time_setting(trainer_args(args, case, workers=0, stall_patience=0), args.iterations)
-            fast = time_setting(trainer_args(args, case, workers=args.workers), args.iterations)
+            over = {} if args.stall_patience is None else {"stall_patience": args.stall_patience}
+            fast = time_setting(trainer_args(args, case, workers=args.workers, **over), args.iterations)
             out[case] = {"baseline": base, "fast": fast, "ratio": round(base["seconds_per_iteration"] / fast["seconds_per_iteration"], 2)}
         out[case]["bench_wall_s"] = round(time.time() - t0, 1)
         print(case, json.dumps(out[case], indent=1))
