@@ -13,7 +13,7 @@ command line); :func:`run_episode` runs one episode, optionally recording the st
 (demonstrations for behaviour cloning) or executing another actor's actions (DAgger), and
 :func:`chunk_plan` cuts a plan to fewer priority levels.
 
-One module of about 440 lines: the three tasks' phase machines are read side by side (they
+One module of about 500 lines: the three tasks' phase machines are read side by side (they
 share :class:`Script` and the view of the state) with the runner that sends their plans.
 
 Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
@@ -37,6 +37,13 @@ Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
   (``force(-x_obj)`` with the curl still holding the lever down). Once the door is off the
   latch, a lost grip is re-taken on the lever at rest (the latch no longer matters) and the pull
   continues (``force(-x_obj)`` with the rotation controllers following the door).
+  Shapes of the ``varied`` group that stop the fingers short (the plan of both door scripts,
+  not the single-keypoint one): a reach pressing on a part in front of ``handle_top``'s plane
+  (> 30 N: an L-shaped crank's drop under the lower finger) backs off, ducks 2.5 cm under
+  ``handle_top`` (``force(-z_obj)``) and creeps in along the door normal (``force(x_obj)@kp3``,
+  bounded force); a reach or pull in which the arm stops moving (the IK finds no solution for the
+  step's translation and rotation together) creeps or pulls on without the rotation (``drag``);
+  a lever lost before the latch lets go is taken again.
   ``two_level_plan`` sends the same phases at most two controllers a step
   (:class:`TwoLevelDoorScript`: orienting rotates first and lines up once the rotation is
   done; reaching, pulling and re-grasping keep only the pointing rotation) instead of cutting
@@ -73,7 +80,10 @@ class ScriptConfig:
     video_size: int = 512
     """video frame width and height, pixels"""
     handle_family: Optional[str] = None
-    """door only: simple (default), complex, config_a, config_b"""
+    """door only: simple (default), complex, config_a, config_b, varied"""
+    variation_group: Optional[str] = None
+    """the task's variation group: button and block default (the default) or varied; the door's is
+    its handle family (the same as handle_family)"""
     seed: int = 0
     hold_steps: int = 2
     max_episode_steps: Optional[int] = None
@@ -106,6 +116,8 @@ class _View:
         self.axes = env.targets.object_axes[0].T.contiguous()  # x_obj, y_obj, z_obj as rows: base frame -> object coordinates
         self.contact = float(env.unwrapped.ee_contact_force()[0].norm())  # N
         self.gripper_speed = float(env.unwrapped.agent.robot.get_qvel()[0, -2:].sum().abs())  # m/s, how fast the finger gap changes
+        self.gap = float(env.unwrapped.agent.robot.get_qpos()[0, -2:].sum())  # m, the finger gap
+        self.controller_names = env.controllers.names
         self.info = info
 
     def rel(self, k: int) -> torch.Tensor:
@@ -204,6 +216,52 @@ class DoorScript(Script):
     TURNED = 1.3  # rad, past the latch's 1.22
     LATCH = 0.02  # rad, door angle below which the latch can catch
     ROT_DONE = 0.1  # rad, rotation error (pointing + fingers) under which orienting is done
+    # Reaching the lever, for shapes whose parts stop the fingers short of handle_top (a crank's
+    # drop, a paddle on a back plate) or poses where the arm stops moving:
+    ROBUST_REACH = True  #: False: the reach of the plan before these (SingleKeypointDoorScript keeps it)
+    BLOCKED = 30.0  # N: reaching, the fingers press on a part in front of handle_top's plane (a crank's drop) ...
+    BLOCKED_NEAR = 0.03  # m: ... within this of handle_top: back off, duck under the part and creep in (pressing on
+    # shoves the lever down, and an unlatched door shut)
+    BACK_STEPS = 2  # policy steps of backing off before ducking
+    DUCK = 0.025  # m: the TCP ducks this far under handle_top (the lower finger passes under a crank's drop)
+    DUCK_STEPS = 10  # at most this many policy steps of ducking
+    STALL_MOVE = 0.002  # m: the TCP moved less than this over the last two policy steps while reaching or pulling:
+    # stalled (seen with a rotation controller in the step: the arm's IK finds no joint solution for the combined
+    # translation and rotation, and the arm holds still every step), so the fallbacks drop the rotation
+    CREEP_STEPS = 10  # policy steps of creeping after which a TCP within BLOCKED_NEAR of handle_top takes the lever from there
+    AT_PLANE = 0.006  # m: creeping ends with the TCP this close to handle_top's plane (normal to the door)
+    DOOR_PUSHED = 0.03  # rad: off the latch, a reach or creep that closed the door this much since it began is
+    # pressing on the lever (an unlatched door gives way before the contact force builds up)
+
+    def reset(self) -> None:
+        super().reset()
+        self.tcp_history: list[torch.Tensor] = []
+        self.gap_history: list[float] = []
+        self.phase_door = 0.0  # door angle when the current phase began
+
+    def act(self, v: _View) -> tuple[str, ...]:
+        self.tcp_history = self.tcp_history[-2:] + [v.tcp.clone()]
+        self.gap_history = self.gap_history[-1:] + [v.gap]
+        names = super().act(v)
+        if self.in_phase == 0:
+            self.phase_door = v.scalar("door_angle")
+        return names
+
+    def _pushing_door(self, v: _View) -> bool:
+        """Off the latch: the door closed by DOOR_PUSHED since this phase began."""
+        door = v.scalar("door_angle")
+        return door >= self.LATCH and door < self.phase_door - self.DOOR_PUSHED
+
+    def _stalled(self) -> bool:
+        h = self.tcp_history
+        return self.in_phase >= 3 and len(h) == 3 and float((h[-1] - h[0]).norm()) < self.STALL_MOVE
+
+    def _creep(self, v: _View) -> Optional[str]:
+        """The controller that creeps onto handle_top's plane along the door normal with a bounded
+        force (1.2 cm a step in free space, where the position attractor's 2.4 cm steps can leave
+        the arm's IK without a solution), or None when the set has none."""
+        name = f"force(x_obj)@kp{self.GRASP}"
+        return name if name in v.controller_names else None
 
     def _rot_error(self, v: _View) -> float:
         pointing = torch.arccos((-v.R[:, 2] @ v.axes[1]).clamp(-1, 1))
@@ -220,12 +278,26 @@ class DoorScript(Script):
             self._goto("reach")
         elif p == "reach" and (r.norm() < 0.006 or (r.norm() < 0.015 and self.in_phase >= 8)):  # there, or as close as the lever lets it
             self._goto("turn" if latched else "close")
+        elif p == "reach" and self.ROBUST_REACH and self._creep(v) is not None and r[0] < -self.AT_PLANE and (
+                (v.contact > self.BLOCKED and r.norm() < self.BLOCKED_NEAR) or self._pushing_door(v)):
+            self._goto("back")
+        elif p == "reach" and self.ROBUST_REACH and self._stalled() and self._creep(v) is not None:
+            self._goto("creep")
+        elif p == "back" and self.in_phase >= self.BACK_STEPS:
+            self._goto("duck")
+        elif p == "duck" and (r[2] < -self.DUCK or self.in_phase >= self.DUCK_STEPS):
+            self._goto("creep")
+        elif p == "creep" and (abs(r[0]) < self.AT_PLANE or (self.in_phase >= self.CREEP_STEPS and r.norm() < self.BLOCKED_NEAR)
+                               or (self.in_phase >= 2 and v.contact > self.BLOCKED) or self._pushing_door(v)):
+            self._goto("turn" if latched else "close")
         elif p == "turn" and handle > self.TURNED:
             self._goto("close")
         elif p == "close" and self.in_phase >= 3:
             self._goto("pull" if latched else "pull_free")
-        elif (p == "pull" and handle < 0.9 and not latched) or (p == "pull_free" and r.norm() > 0.02):
+        elif (p == "pull" and handle < 0.9 and (self.ROBUST_REACH or not latched)) or (p in ("pull_free", "drag") and r.norm() > 0.02):
             self._goto("reopen")  # lost the lever: take it again
+        elif p == "pull_free" and self.ROBUST_REACH and self._stalled():
+            self._goto("drag")  # pull on without turning the hand
         elif p == "reopen" and self.in_phase >= 2:
             self._goto("realign")
         elif p == "realign" and lined_up:
@@ -237,6 +309,10 @@ class DoorScript(Script):
         return {
             "orient": rot + (f"force(z_obj)@kp{g}", f"force(y_obj)@kp{g}"),
             "reach": (f"pos(err)@kp{g}",) + rot,
+            "back": ("force(-x_obj)",) + rot,
+            "duck": ("force(-z_obj)",) + rot,
+            "creep": (self._creep(v), f"force(y_obj)@kp{g}"),
+            "drag": ("force(-x_obj)",),
             "turn": (turn,),
             "close": ("gripper(close)", turn) if latched else ("gripper(close)",) + rot,
             "pull": ("force(-x_obj)", turn),
@@ -253,17 +329,26 @@ class TwoLevelDoorScript(DoorScript):
     (the two forces) once the rotation error is under :attr:`ROT_DONE`; reaching, pulling and
     re-grasping keep only the pointing rotation ``rot(z_ee->-y_obj)`` (the EE is already
     oriented; the pd_ee_delta_pose target holds the rest of its orientation). Off the latch,
-    closing ends when the fingers stop rather than after a count of steps."""
+    closing ends when the fingers stop rather than after a count of steps (their speed, or a gap
+    that stopped changing, or fingers pressing on the lever), and the varied shapes' fallbacks
+    (back, duck, creep, drag: :class:`DoorScript`) send two controllers too."""
 
     levels = 2
     FINGERS_STILL = 0.05  # m/s: the fingers have closed on the lever
+    GAP_STILL = 0.001  # m: ... or the finger gap changed less than this over the last policy step
+    GRIPPED = 10.0  # N: ... or the fingers press on the lever this hard (a steep lever section slips out of
+    # fingers that keep closing; pulling at once keeps the part of the grip that holds)
 
     def transition(self, v):
         # Off the latch, closing ends once the fingers stop (the policy sees their speed), not
         # after a count of steps: the count's last step looks like the pull's first, and a
         # greedy clone that keeps closing a closed gripper stands still for the rest of the episode.
+        # The simulator can report a finger speed of ~1 m/s on fingers pressed still against a
+        # lever (seen on curved levers and knobs), so a gap that stopped changing ends it too.
         if self.phase == "close" and v.scalar("door_angle") >= self.LATCH:
-            if self.in_phase >= 1 and v.gripper_speed < self.FINGERS_STILL:
+            stopped = self.ROBUST_REACH and ((self.in_phase >= 2 and abs(self.gap_history[-1] - self.gap_history[0]) < self.GAP_STILL)
+                                             or v.contact > self.GRIPPED)
+            if self.in_phase >= 1 and (v.gripper_speed < self.FINGERS_STILL or stopped):
                 self._goto("pull_free")
             return
         super().transition(v)
@@ -277,6 +362,10 @@ class TwoLevelDoorScript(DoorScript):
         latched = v.scalar("door_angle") < self.LATCH
         return {
             "reach": (f"pos(err)@kp{g}", point),
+            "back": ("force(-x_obj)", point),
+            "duck": ("force(-z_obj)", point),
+            "creep": (self._creep(v), f"force(y_obj)@kp{g}"),
+            "drag": ("force(-x_obj)", "none"),
             "turn": (turn,),
             "close": ("gripper(close)", turn if latched else point),
             "pull": ("force(-x_obj)", turn),
@@ -291,6 +380,7 @@ class SingleKeypointDoorScript(DoorScript):
 
     GRASP = 0
     TURN = "curl(-x_obj)"
+    ROBUST_REACH = False  # the plan the single-keypoint policies were cloned from, unchanged
 
 
 CONTROLLER_SETS = ("keypoints+axes", "manual")
@@ -302,8 +392,9 @@ TWO_LEVEL_SCRIPTS = {"door_open": TwoLevelDoorScript}  # tasks whose own plan ne
 
 def make_env(args: ScriptConfig, variation: int, render: bool) -> TACWrapper:
     kwargs = dict(obs_mode="state", split=args.split, variation=variation)
-    if args.handle_family is not None:
-        kwargs["handle_family"] = args.handle_family
+    group = variation_group(args)
+    if group is not None:
+        kwargs["handle_family" if TASK_OF_ENV[args.env_id] == "door_open" else "variation_group"] = group
     # the paper's episode: 120 policy steps (door 240), as in training
     kwargs["max_episode_steps"] = args.max_episode_steps or task(args.env_id).episode_policy_steps * args.hold_steps
     if render:
@@ -388,10 +479,30 @@ def _frame(env) -> np.ndarray:
     return img[0] if img.ndim == 4 else img
 
 
+def variation_group(args: ScriptConfig) -> Optional[str]:
+    """The variation group ``args`` names (None: the task's default); ValueError for an unknown
+    one, naming the allowed groups."""
+    from tac_maniskill.assets.variations import TASK_GROUPS
+
+    t = TASK_OF_ENV[args.env_id]
+    group = args.variation_group
+    if args.handle_family is not None:
+        if t != "door_open":
+            raise ValueError(f"--handle-family {args.handle_family!r} is for TAC-DoorOpen-v1, not {args.env_id}: "
+                             f"pass --variation-group (allowed {list(TASK_GROUPS[t])})")
+        if group is not None and group != args.handle_family:
+            raise ValueError(f"--handle-family {args.handle_family!r} and --variation-group {group!r} name different groups; give one")
+        group = args.handle_family
+    if group is not None and group not in TASK_GROUPS[t]:
+        raise ValueError(f"variation group {group!r} for {args.env_id}: allowed {list(TASK_GROUPS[t])}")
+    return group
+
+
 def check_config(args: ScriptConfig) -> None:
     """ValueError naming the field for a config no script can run."""
     if args.env_id not in TASK_OF_ENV:
         raise ValueError(f"--env-id {args.env_id!r}: allowed {list(TASK_OF_ENV)}")
+    variation_group(args)
     if args.max_levels is not None and args.max_levels < 1:
         raise ValueError(f"--max-levels {args.max_levels}: allowed None or an integer >= 1")
     if args.controller_set not in CONTROLLER_SETS:
@@ -427,6 +538,7 @@ def solve(args: ScriptConfig, variations: Optional[list[int]] = None, video_dir:
         "env_id": args.env_id,
         "split": args.split,
         "handle_family": args.handle_family,
+        "variation_group": variation_group(args) or task(args.env_id).default_group,
         "controllers": args.controller_set,
         "keypoints": keypoints,
         "num_controllers": len(probe.controllers),

@@ -13,7 +13,7 @@ import pytest
 
 from scripted_tac import Args, main
 
-from tac_maniskill.scripted import TwoLevelDoorScript, chunk_plan
+from tac_maniskill.scripted import SingleKeypointDoorScript, TwoLevelDoorScript, chunk_plan
 
 CASES = {
     "TAC-ButtonPress-v1": [0, 1],
@@ -109,6 +109,52 @@ def test_two_level_door_plan_never_needs_round_robin(tmp_path, monkeypatch):
         main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", two_level_plan=True))
     with pytest.raises(ValueError, match="--two-level-plan: the 4-keypoint plan"):
         main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "b.json", two_level_plan=True, single_keypoint=True))
+
+
+def _spy_phases(monkeypatch, cls) -> set:
+    phases = set()
+    act = cls.act
+
+    def spy(self, view):
+        names = act(self, view)
+        phases.add(self.phase)
+        return names
+
+    monkeypatch.setattr(cls, "act", spy)
+    return phases
+
+
+def test_two_level_door_plan_opens_the_varied_shapes_that_stop_the_fingers(tmp_path, monkeypatch):
+    """Held-out doors of the ``varied`` group: variation 1's L-shaped crank drops 4.6 cm at the
+    tip, in front of the lower finger (the reach backs off, ducks under handle_top and creeps
+    in); on variation 0 (a config_a paddle on a back plate) the arm stops moving while reaching
+    and pulling with the pointing rotation (it creeps and drags without it); on variation 14 (a
+    lever curved by 72 degrees) the fingers slip along the steep section if they keep closing."""
+    phases = _spy_phases(monkeypatch, TwoLevelDoorScript)
+    result = main(Args(env_id="TAC-DoorOpen-v1", split="test", out=tmp_path / "r.json", variations=[0, 1, 14],
+                       handle_family="varied", two_level_plan=True))
+    assert result["success_rate"] == 1.0, result["results"]
+    assert {"back", "duck", "creep", "drag"} <= phases, phases
+
+
+def test_single_keypoint_door_plan_keeps_its_reach(tmp_path, monkeypatch):
+    """The single-keypoint plan (what the single-keypoint policies were cloned from) keeps the
+    reach it had: none of the varied shapes' fallbacks."""
+    assert SingleKeypointDoorScript.ROBUST_REACH is False and TwoLevelDoorScript.ROBUST_REACH is True
+    phases = _spy_phases(monkeypatch, SingleKeypointDoorScript)
+    result = main(Args(env_id="TAC-DoorOpen-v1", split="test", out=tmp_path / "r.json", variations=[0], max_levels=2,
+                       single_keypoint=True))
+    assert result["success_rate"] == 1.0, result["results"]
+    assert not {"back", "duck", "creep", "drag"} & phases, phases
+
+
+def test_variation_group_of_button_and_block(tmp_path):
+    result = main(Args(env_id="TAC-ButtonPress-v1", split="test", out=tmp_path / "r.json", variations=[0], variation_group="varied"))
+    assert result["variation_group"] == "varied" and result["success_rate"] == 1.0, result["results"]
+    with pytest.raises(ValueError, match=r"variation group 'curved' for TAC-BlockTumble-v1: allowed \['default', 'varied'\]"):
+        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", variation_group="curved"))
+    with pytest.raises(ValueError, match="--handle-family 'varied' is for TAC-DoorOpen-v1, not TAC-BlockTumble-v1"):
+        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", handle_family="varied"))
 
 
 def test_bad_max_levels(tmp_path):
