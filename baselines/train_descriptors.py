@@ -79,6 +79,7 @@ class Args:
     threads: int = 1
     seed: int = 0
     resume: bool = True
+    init_from: Path | None = None  #: start a new run from these weights (an exported .pt of the same family, D and width), e.g. to go on on more data
 
 
 class MultiViewData:
@@ -193,6 +194,13 @@ def main(args: Args) -> Path:
         reference = None  # no reference annotated yet: correspondence metrics only
     torch.manual_seed(args.seed)
     net = DescriptorNet(args.descriptor_dim, args.width)
+    if args.init_from is not None:
+        from tac_maniskill.keypoints.descriptor_net import load_checkpoint
+
+        init, _ = load_checkpoint(args.init_from, family=args.family, descriptor_dim=args.descriptor_dim)
+        if init.config["width"] != args.width:
+            raise SystemExit(f"--init-from {args.init_from}: width {init.config['width']}, but --width {args.width}")
+        net.load_state_dict({k: v.float() for k, v in init.state_dict().items()})
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=args.iterations, eta_min=args.min_lr)
     rng = np.random.default_rng(args.seed)

@@ -17,14 +17,15 @@ def test_overlay_swaps_one_family_model_and_reference(tmp_path):
     for folder in ("door", "door_varied", "variations"):
         (assets / folder).mkdir()
         (assets / folder / "reference_pixels.json").write_text(folder)
-    out = W.overlay_assets("door_varied", "door", tmp_path / "overlay", assets)
+    ckpt, ref = assets / "descriptors" / "door_varied.pt", assets / "door_varied"
+    out = W.overlay_assets(ckpt, ref, "door", tmp_path / "overlay", assets)
     assert (out / "descriptors" / "door.pt").read_text() == "door_varied.pt"
     assert (out / "descriptors" / "block.pt").read_text() == "block.pt"
     assert (out / "door" / "reference_pixels.json").read_text() == "door_varied"
     assert (out / "variations" / "reference_pixels.json").read_text() == "variations"
-    assert W.overlay_assets("door_varied", "door", tmp_path / "overlay", assets) == out  # built again: the same links
+    assert W.overlay_assets(ckpt, ref, "door", tmp_path / "overlay", assets) == out  # built again: the same links
     with pytest.raises(FileNotFoundError, match="door_curved"):
-        W.overlay_assets("door_curved", "door", tmp_path / "o2", assets)
+        W.overlay_assets(assets / "descriptors" / "door_curved.pt", ref, "door", tmp_path / "o2", assets)
 
 
 def test_group_default_reaches_gym_make():
