@@ -62,6 +62,9 @@ class Args:
     """door: the plan whose every step fits two priority levels (TwoLevelDoorScript) instead of four in chunks"""
     episodes: int = 40
     """scripted episodes, one per train variation 0..episodes-1 (only successful ones are kept)"""
+    handle_families: tuple[str, ...] = ()
+    """door: episodes go round these handle families (episode i: family i mod n, its train variation i div n; DAgger the
+    same), and the clone is evaluated on each family's held-out doors (unset: the env's default family only)"""
     priority_levels: int = None  # type: ignore[assignment]  # the task's preset, filled in by __post_init__
     """controllers per step (preset: the task's, as train_ppo uses)"""
     epochs: int = 200
@@ -117,6 +120,17 @@ def _check(args: Args) -> None:
     for flag, value in (("--keypoints", args.keypoints), ("--eval-keypoints", args.eval_keypoints)):
         if value is not None:
             check_keypoints(value, flag)
+    if args.handle_families:
+        from tac_maniskill.assets.variations import TASK_GROUPS
+
+        if args.env_id != "TAC-DoorOpen-v1":
+            raise ValueError(f"--handle-families is only for TAC-DoorOpen-v1, not {args.env_id}")
+        allowed = list(TASK_GROUPS["door_open"])
+        for family in args.handle_families:
+            if family not in allowed:
+                raise ValueError(f"--handle-families {family!r}: not a handle family; allowed {allowed}")
+        if len(set(args.handle_families)) != len(args.handle_families):
+            raise ValueError(f"--handle-families {list(args.handle_families)}: a family is named twice")
     if args.out.suffix != ".zip":
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
@@ -135,22 +149,32 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out.astype(np.float32)
 
 
-def labelled_episodes(args: Args, keypoints: str, levels: int, variations, desc: str, actor=None, keep_failures: bool = False,
+def episode_doors(args: Args, episodes, num_train: int | None = None) -> list[tuple[str | None, int]]:
+    """``(handle family, train variation)`` of each episode number: with ``--handle-families``
+    episode i is family i mod n at variation i div n, else the default family (None) at i;
+    variations wrap around ``num_train``."""
+    families = list(args.handle_families) or [None]
+    items = [(families[i % len(families)], i // len(families)) for i in episodes]
+    return [(f, v % num_train if num_train else v) for f, v in items]
+
+
+def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str, actor=None, keep_failures: bool = False,
                       first_episode: int = 0) -> dict:
-    """Episodes on train ``variations`` with the script labelling every step (executing its own
-    choice, or ``actor``'s: DAgger); ``{"obs", "actions", "returns", "episode"}`` of the kept
-    episodes (successful ones unless ``keep_failures``), numbered from ``first_episode``, and
-    per-episode ``records``."""
+    """Episodes on train ``doors`` (``(handle family or None, variation)``, :func:`episode_doors`)
+    with the script labelling every step (executing its own choice, or ``actor``'s: DAgger);
+    ``{"obs", "actions", "returns", "episode"}`` of the kept episodes (successful ones unless
+    ``keep_failures``), numbered from ``first_episode``, and per-episode ``records``."""
     script_cls, _ = script_for(_script_args(args))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
     obs, actions, returns, episode, records = [], [], [], [], []
-    for v in tqdm(list(variations), desc=desc):
-        env = make_policy_env(args.env_id, METHOD, split="train", variation=v, keypoints=keypoints, priority_levels=levels)
+    for family, v in tqdm(list(doors), desc=desc):
+        env = make_policy_env(args.env_id, METHOD, split="train", variation=v, keypoints=keypoints, priority_levels=levels,
+                              handle_family=family)
         steps: list = []
         r = run_episode(env.tac, script, seed=args.seed + v, record=steps, actor=actor)
         env.close()
-        records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]})
+        records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]} | ({"handle_family": family} if family else {}))
         if not (r["success"] or keep_failures):
             continue
         obs.append(np.stack([SB3Env._unbatch(o) for o, _, _ in steps]).astype(np.float32))
@@ -158,27 +182,27 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, variations, desc:
         returns.append(discounted_returns(np.asarray([rw for _, _, rw in steps]), gamma))
         episode.append(np.full(len(steps), first_episode + len(obs) - 1))
     if not obs:
-        raise RuntimeError(f"no scripted episode succeeded on train variations {list(variations)}: nothing to clone")
+        raise RuntimeError(f"no scripted episode succeeded on train variations {list(doors)}: nothing to clone")
     return {"obs": np.concatenate(obs), "actions": np.concatenate(actions), "returns": np.concatenate(returns),
             "episode": np.concatenate(episode), "records": records}
 
 
 def collect_demos(args: Args, keypoints: str, levels: int) -> dict:
     """The script's own successful episodes on train variations 0..episodes-1."""
-    return labelled_episodes(args, keypoints, levels, range(args.episodes), f"demos {args.env_id}")
+    return labelled_episodes(args, keypoints, levels, episode_doors(args, range(args.episodes)), f"demos {args.env_id}")
 
 
 def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: int, data: dict, num_train: int) -> tuple[dict, float]:
     """One DAgger round: the policy (sampling, seeded) acts, the script labels; returns the
     aggregated data and the policy's success rate over the round's episodes."""
     start = args.episodes + round_index * args.dagger_episodes
-    variations = [(start + i) % num_train for i in range(args.dagger_episodes)]
+    doors = episode_doors(args, range(start, start + args.dagger_episodes), num_train)
     torch.manual_seed(args.seed * 1000 + round_index)
 
     def actor(obs):
         return model.predict(SB3Env._unbatch(obs), deterministic=False)[0]
 
-    new = labelled_episodes(args, keypoints, levels, variations, f"DAgger round {round_index + 1}", actor=actor, keep_failures=True,
+    new = labelled_episodes(args, keypoints, levels, doors, f"DAgger round {round_index + 1}", actor=actor, keep_failures=True,
                             first_episode=int(data["episode"].max()) + 1)
     merged = {k: np.concatenate([data[k], new[k]]) for k in ("obs", "actions", "returns", "episode")}
     merged["records"] = data["records"] + new["records"]
@@ -189,6 +213,8 @@ def _demo_key(args: Args, keypoints: str, levels: int) -> str:
     key = {"env_id": args.env_id, "keypoints": keypoints, "levels": levels, "episodes": args.episodes, "seed": args.seed}
     if args.two_level_plan:  # only when set, so caches written before the option stay valid
         key["plan"] = "two_level"
+    if args.handle_families:
+        key["handle_families"] = list(args.handle_families)
     return json.dumps(key)
 
 
@@ -289,6 +315,10 @@ def main(args: Args) -> dict:
         out["success_rate"] = evaluate_policy(model, args.env_id, METHOD, range(args.eval_variations), **kw)["success_rate"]
         torch.manual_seed(args.seed)
         out["success_rate_sampled"] = evaluate_policy(model, args.env_id, METHOD, range(args.eval_variations), deterministic=False, **kw)["success_rate"]
+        for family in args.handle_families:  # each family's held-out doors (the ones above: the env's default family)
+            torch.manual_seed(args.seed)
+            out.setdefault("success_rate_sampled_per_family", {})[family] = evaluate_policy(
+                model, args.env_id, METHOD, range(args.eval_variations), deterministic=False, handle_family=family, **kw)["success_rate"]
         out["wall_s"] = round(time.time() - t0, 1)
     write_json(args.out.with_suffix(".json"), out)
     print(json.dumps({k: v for k, v in out.items() if k != "args"}, indent=2))

@@ -36,6 +36,22 @@ def test_bad_arguments(tmp_path):
     assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(two, "ground_truth", 2)
 
 
+def test_handle_families_take_turns(tmp_path):
+    args = pretrain_bc.Args.for_task(handle_families=("simple", "config_a", "config_b"), out=tmp_path / "p.zip")
+    assert pretrain_bc.episode_doors(args, range(7)) == [("simple", 0), ("config_a", 0), ("config_b", 0), ("simple", 1),
+                                                         ("config_a", 1), ("config_b", 1), ("simple", 2)]
+    assert pretrain_bc.episode_doors(args, range(300, 302), num_train=100) == [("simple", 0), ("config_a", 0)]
+    assert pretrain_bc.episode_doors(pretrain_bc.Args.for_task(out=tmp_path / "p.zip"), range(2)) == [(None, 0), (None, 1)]
+    plain = pretrain_bc.Args.for_task(out=tmp_path / "p.zip")
+    assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(args, "ground_truth", 2)
+    with pytest.raises(ValueError, match="--handle-families 'config_c'.*allowed"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(handle_families=("simple", "config_c"), out=tmp_path / "p.zip"))
+    with pytest.raises(ValueError, match="named twice"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(handle_families=("simple", "simple"), out=tmp_path / "p.zip"))
+    with pytest.raises(ValueError, match="only for TAC-DoorOpen-v1"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-BlockTumble-v1", handle_families=("simple",), out=tmp_path / "p.zip"))
+
+
 def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
     bc = tmp_path / "bc" / "button.zip"
     args = pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=3, epochs=150, holdout=0.34, eval_variations=0, out=bc)
