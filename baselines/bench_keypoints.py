@@ -121,6 +121,7 @@ def bench_group(label: str, args: Args):
     errs, oracle, ms, render_ms, invalid = [], [], [], [], 0
     axes_err = {m: [] for m in AXES_METHODS}
     pix_err = []
+    per_image = []
     samples = []
     ref_axes = torch.as_tensor(provider.reference.object_axes, dtype=torch.float32) if provider.reference.object_axes is not None else None
     colour_basis = descriptor_colour_basis(provider.reference_descriptor_image, _reference_object_mask(provider))
@@ -136,6 +137,7 @@ def bench_group(label: str, args: Args):
             e = (pts[0].cpu() - gt).norm(dim=1).numpy() * 100.0
             invalid += int((~res.valid[0]).sum())
             errs.append(e)
+            per_image.append({"variation": v, "reset": s, "error_cm": {n: round(float(x), 2) for n, x in zip(names, e)}})
             cam = provider.last_images
             o_cm, o_pix = _oracle(cam, gt)
             oracle.append(o_cm)
@@ -173,6 +175,7 @@ def bench_group(label: str, args: Args):
         "axes": {m: {"mean_deg": float(np.mean(a)), "median_deg": float(np.median(a)), "max_deg": float(np.max(a)),
                      "per_axis_mean_deg": np.mean(np.stack(a), axis=0).round(3).tolist()} for m, a in axes_err.items()},
         "axes_state_error_deg": 0.0,
+        "per_image": per_image,  # which doors and views the errors come from
     }
     return out, samples, provider
 
