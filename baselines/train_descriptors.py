@@ -175,6 +175,22 @@ def keypoint_eval(net: DescriptorNet, data: MultiViewData, reference) -> dict[st
     return {"kp_within_2cm": float((e <= 2).float().mean()), "kp_median_cm": float(e.median())}
 
 
+def initial_weights(args: Args) -> dict[str, torch.Tensor] | None:
+    """The fp32 weights of ``--init-from`` (None without it); the checkpoint must be of the same
+    family, descriptor dimension and width (``SystemExit`` naming the mismatch otherwise)."""
+    if args.init_from is None:
+        return None
+    from tac_maniskill.keypoints.descriptor_net import DescriptorCheckpointError, load_checkpoint
+
+    try:
+        init, _ = load_checkpoint(args.init_from, family=args.family, descriptor_dim=args.descriptor_dim)
+    except (DescriptorCheckpointError, FileNotFoundError) as exc:
+        raise SystemExit(f"--init-from {args.init_from}: {exc}") from exc
+    if init.config["width"] != args.width:
+        raise SystemExit(f"--init-from {args.init_from}: width {init.config['width']}, but --width {args.width}")
+    return {k: v.float() for k, v in init.state_dict().items()}
+
+
 def main(args: Args) -> Path:
     torch.set_num_threads(args.threads)
     data_dir = args.data or Path("data/multiview") / args.family
@@ -185,6 +201,7 @@ def main(args: Args) -> Path:
 
     from tac_maniskill.keypoints.capture import FAMILIES
 
+    init = initial_weights(args)  # checked before the data are read
     data = MultiViewData(data_dir, FAMILIES[args.family].focus_links)
     try:
         from tac_maniskill.keypoints.reference import load_reference
@@ -194,13 +211,8 @@ def main(args: Args) -> Path:
         reference = None  # no reference annotated yet: correspondence metrics only
     torch.manual_seed(args.seed)
     net = DescriptorNet(args.descriptor_dim, args.width)
-    if args.init_from is not None:
-        from tac_maniskill.keypoints.descriptor_net import load_checkpoint
-
-        init, _ = load_checkpoint(args.init_from, family=args.family, descriptor_dim=args.descriptor_dim)
-        if init.config["width"] != args.width:
-            raise SystemExit(f"--init-from {args.init_from}: width {init.config['width']}, but --width {args.width}")
-        net.load_state_dict({k: v.float() for k, v in init.state_dict().items()})
+    if init is not None:
+        net.load_state_dict(init)
     opt = torch.optim.Adam(net.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=args.iterations, eta_min=args.min_lr)
     rng = np.random.default_rng(args.seed)
