@@ -14,6 +14,8 @@ Runs in the background and survives interruption::
 * a training checkpoint (model, optimiser, schedule, RNG states, iteration) every
   ``--checkpoint-every`` iterations and on Ctrl-C / time-out; the same command resumes from it
   (``--no-resume`` starts over);
+* ``--init-from F.pt`` starts a new run from an exported model of the same family and shape
+  (e.g. going on with more captured objects; its schedule starts afresh at ``--lr``);
 * the finished model is exported to ``--export`` (default ``assets/descriptors/<family>.pt``,
   fp16 weights) with its training provenance.
 
