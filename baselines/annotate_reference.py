@@ -56,6 +56,7 @@ class Args:
     interactive: bool = False
     out: Path | None = None  #: default assets/<family>/
     add_view: bool = False  #: annotate a further view of <out>'s reference (see the module docstring) instead of replacing it
+    views_combine: str | None = None  #: how the provider uses the views: mean | nearest (unset: keep the reference's; see tac_maniskill.keypoints.reference)
     handle_family: str | None = None  #: door only: the variation group of the reference object (default: the family's, simple)
     variation_group: str | None = None  #: button / block only: the variation group of the reference object (default: default)
 
@@ -70,7 +71,11 @@ def render_reference(family: str, variation: int, seed: int, hide_robot: bool, e
         if hide_robot:
             set_robot_visible(u, False)
         cam = render_camera(u, "base_camera")
+        from tac_maniskill.keypoints.capture import object_link_ids, object_mask
+
+        parts = object_mask(cam["segmentation"], object_link_ids(u, list(u._keypoint_groups)))[0]  # the links the keypoints lie on
         return {
+            "part_mask": parts.numpy(),
             "rgb": cam["rgb"][0].numpy().astype(np.uint8),
             "depth": cam["depth"][0].numpy(),
             "mask": cam["mask"][0].numpy(),
@@ -178,7 +183,7 @@ def annotate(family: str, args: Args) -> Path:
                           "projection_depth_gap_m": round(float(z[k] - seen), 4), "surface_gap_m": round(float(gaps[k]), 4),
                           "surface_offset_object": [round(float(x), 5) for x in offsets[k]]})
     ref = Reference(family, r["rgb"], r["names"], pixels, annotation, {"K": r["K"].round(5).tolist(), "E": r["E"].round(6).tolist()},
-                    r["object_axes"], extra)
+                    r["object_axes"], extra, part_mask=r["part_mask"])
     out = args.out or reference_dir(family)
     if args.add_view:
         first = load_reference(out, family=family)
@@ -188,13 +193,20 @@ def annotate(family: str, args: Args) -> Path:
         if annotation["mode"] == "projected":
             annotation["command"] += " --add-view"
         path = save_reference(ref, out / view)
+        changed = view not in first.more_views or (args.views_combine is not None and args.views_combine != first.views_combine)
         if view not in first.more_views:
             first.more_views.append(view)
+        if args.views_combine is not None:
+            first.views_combine = args.views_combine
+        if changed:
             save_reference(first, out)
         print(f"{family}: view {view} added to {out / 'reference_pixels.json'} (views: {first.more_views})")
     else:
-        if (out / "reference_pixels.json").is_file():
-            ref.more_views = load_reference(out, family=family).more_views  # re-annotating the first view keeps the others
+        if (out / "reference_pixels.json").is_file():  # re-annotating the first view keeps the others and how they combine
+            old = load_reference(out, family=family)
+            ref.more_views, ref.views_combine = old.more_views, old.views_combine
+        if args.views_combine is not None:
+            ref.views_combine = args.views_combine
         path = save_reference(ref, out)
     print(f"{family}: {path}  pixels {pixels.tolist()}  surface gaps (m) {[e.get('surface_gap_m') for e in extra]}")
     return path
@@ -202,6 +214,10 @@ def annotate(family: str, args: Args) -> Path:
 
 def main(args: Args) -> None:
     torch.set_num_threads(1)
+    from tac_maniskill.keypoints.reference import VIEWS_COMBINE
+
+    if args.views_combine is not None and args.views_combine not in VIEWS_COMBINE:
+        raise ValueError(f"--views-combine {args.views_combine!r}: allowed {list(VIEWS_COMBINE)}")
     families = list(FAMILIES) if args.family == "all" else [args.family]
     for family in families:
         annotate(family, args)

@@ -137,7 +137,8 @@ def bench_group(label: str, args: Args):
             e = (pts[0].cpu() - gt).norm(dim=1).numpy() * 100.0
             invalid += int((~res.valid[0]).sum())
             errs.append(e)
-            per_image.append({"variation": v, "reset": s, "error_cm": {n: round(float(x), 2) for n, x in zip(names, e)}})
+            per_image.append({"variation": v, "reset": s, "error_cm": {n: round(float(x), 2) for n, x in zip(names, e)}}
+                             | ({} if res.view is None else {"reference_view": int(res.view[0])}))
             cam = provider.last_images
             o_cm, o_pix = _oracle(cam, gt)
             oracle.append(o_cm)

@@ -16,6 +16,9 @@ def test_projected_reference_and_added_views(tmp_path):
     first = load_reference(out, family="button")
     assert first.annotation["mode"] == "projected" and first.more_views == []
     assert all("surface_offset_object" in e for e in first.extra)
+    # the part mask: the button cap's pixels (the links the keypoints lie on), each keypoint's pixel among them
+    assert first.part_mask is not None and 0 < first.part_mask.sum() < first.part_mask.size
+    assert all(first.part_mask[v, u] for u, v in first.pixels)
     annotate_reference.annotate("button", annotate_reference.Args(family="button", variation=1, out=out, add_view=True))
     annotate_reference.annotate("button", annotate_reference.Args(family="button", variation=1, out=out, add_view=True))  # twice: listed once
     refs = load_reference_views(out, family="button")
@@ -23,10 +26,13 @@ def test_projected_reference_and_added_views(tmp_path):
     assert load_reference(out).more_views == ["views/v1_s0"]
     assert refs[1].names == first.names and not np.array_equal(refs[1].image, first.image)
     assert refs[1].annotation["command"].endswith("--add-view")
+    assert load_reference(out).views_combine == "mean"
+    annotate_reference.annotate("button", annotate_reference.Args(family="button", variation=1, out=out, add_view=True, views_combine="nearest"))
+    assert load_reference(out).views_combine == "nearest" and load_reference(out).more_views == ["views/v1_s0"]
     # re-annotating the first reference (another object) keeps the views it lists
     annotate_reference.annotate("button", annotate_reference.Args(family="button", variation=2, out=out))
     again = load_reference(out)
-    assert again.annotation["variation"] == 2 and again.more_views == ["views/v1_s0"]
+    assert again.annotation["variation"] == 2 and again.more_views == ["views/v1_s0"] and again.views_combine == "nearest"
 
 
 def test_reference_of_another_variation_group(tmp_path):

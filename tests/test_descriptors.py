@@ -226,6 +226,72 @@ def test_provider_averages_reference_descriptors_over_views(tmp_path, monkeypatc
         DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=[])
 
 
+def test_reference_part_mask_and_views_combine_roundtrip(tmp_path):
+    ref = _reference([[3, 4], [10, 20]])
+    before = save_reference(ref, tmp_path / "plain").read_text()
+    assert "part_mask" not in before and "views_combine" not in before  # files without them stay as they were
+    ref.part_mask = np.zeros((H, W), bool)
+    ref.part_mask[2:9, 1:12] = True
+    ref.views_combine = "nearest"
+    save_reference(ref, tmp_path / "masked")
+    back = load_reference(tmp_path / "masked")
+    assert back.views_combine == "nearest" and np.array_equal(back.part_mask, ref.part_mask)
+    assert load_reference(tmp_path / "plain").views_combine == "mean" and load_reference(tmp_path / "plain").part_mask is None
+    path = tmp_path / "masked" / "reference_pixels.json"
+    doc = json.loads(path.read_text())
+    path.write_text(json.dumps(doc | {"views_combine": "median"}))
+    with pytest.raises(ReferenceError, match="views_combine 'median'.*allowed"):
+        load_reference(tmp_path / "masked")
+    import imageio.v2 as imageio
+
+    path.write_text(json.dumps(doc))
+    imageio.imwrite(tmp_path / "masked" / "part_mask.png", np.zeros((H, W + 1), np.uint8))
+    with pytest.raises(ReferenceError, match="part mask"):
+        load_reference(tmp_path / "masked")
+
+
+def test_provider_matches_each_image_against_the_nearest_view(tmp_path, monkeypatch):
+    """``views_combine="nearest"``: with the coordinate network a part's descriptors are its
+    pixels' coordinates, so an image whose part lies where view b's part mask is gets view b
+    (its reference pixels and surface offsets), one whose part lies where view a's is gets a."""
+    import tac_maniskill.keypoints.descriptor_provider as dp
+
+    monkeypatch.setattr(dp, "load_checkpoint", lambda path, family: (CoordNet(), {}))
+    a, b = _reference([[4, 6], [8, 10]]), _reference([[22, 20], [26, 24]])
+    a.part_mask, b.part_mask = np.zeros((H, W), bool), np.zeros((H, W), bool)
+    a.part_mask[2:14, 2:14] = True
+    b.part_mask[18:30, 18:30] = True
+    a.extra = [{"surface_offset_object": [0.0, 0.0, 0.01]}] * 2
+    b.extra = [{"surface_offset_object": [0.0, 0.0, 0.03]}] * 2
+    a.more_views, a.views_combine = ["views/b"], "nearest"
+    save_reference(a, tmp_path / "ref")
+    save_reference(b, tmp_path / "ref" / "views" / "b")
+    p = DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=tmp_path / "ref")
+    assert p.views_combine == "nearest" and "nearest" in repr(p)
+    rgb = torch.zeros(2, H, W, 3, dtype=torch.uint8)
+    depth = torch.full((2, H, W), 0.8)
+    parts = torch.zeros(2, 2, H, W, dtype=torch.bool)  # per keypoint masks: image 0's part bottom right, image 1's top left
+    parts[0, :, 16:32, 16:32] = True
+    parts[1, :, 0:16, 0:16] = True
+    res = p.find(rgb, depth, K[None].expand(2, 3, 3), E[None].expand(2, 3, 4), parts)
+    assert res.view.tolist() == [1, 0]
+    assert res.pixels[0].tolist() == [[22, 20], [26, 24]] and res.pixels[1].tolist() == [[4, 6], [8, 10]]
+    assert torch.allclose(p.view_offsets[res.view][:, 0, 2], torch.tensor([0.03, 0.01]))
+    # "mean" (asked for explicitly) averages the two views as before
+    mean = DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=tmp_path / "ref", views_combine="mean")
+    assert mean.find(rgb, depth, K[None].expand(2, 3, 3), E[None].expand(2, 3, 4), parts).view is None
+    with pytest.raises(ValueError, match="needs the mask"):
+        p.find(rgb, depth, K[None].expand(2, 3, 3), E[None].expand(2, 3, 4))
+    with pytest.raises(ValueError, match='mask="keypoint_link", not \'object\''):
+        DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=tmp_path / "ref", mask="object")
+    with pytest.raises(ValueError, match="views_combine must be"):
+        DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=tmp_path / "ref", views_combine="median")
+    b.part_mask = None
+    save_reference(b, tmp_path / "ref" / "views" / "b")
+    with pytest.raises(ReferenceError, match="needs a part_mask in every reference"):
+        DescriptorKeypoints("button", checkpoint=tmp_path / "x.pt", reference=tmp_path / "ref")
+
+
 # ------------------------------------------------------------------------------ provider
 class CoordNet(nn.Module):
     """Stand-in network whose descriptor is the pixel's own coordinates: the argmin of a

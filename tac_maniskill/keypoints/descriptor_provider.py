@@ -55,6 +55,7 @@ class KeypointResult:
     distance: torch.Tensor  #: (B, K) descriptor distance at the match (inf where not valid)
     valid: torch.Tensor  #: (B, K) bool
     reason: list[str] = field(default_factory=list)  #: per env: "" or why it is not valid
+    view: torch.Tensor | None = None  #: (B,) long: the reference view each image was matched against ("nearest"; None: "mean")
     timing_ms: dict[str, float] = field(default_factory=dict)  #: render / network / match
 
 
@@ -73,9 +74,13 @@ class DescriptorKeypoints:
         reference: a ``Reference``, a folder or a JSON path, or a list of these; default
             ``assets/<family>/``. With several references (a list, or a reference's
             ``more_views``), each keypoint's reference descriptor (and surface offset) is the
-            mean over them.
+            mean over them, or, with ``views_combine="nearest"``, each image is matched against
+            the one reference whose part looks most like the image's (``reference`` module).
         views: also load the ``more_views`` that a reference folder names (False: only the
             first reference of each folder).
+        views_combine: "mean" or "nearest" (``reference.VIEWS_COMBINE``); None: the first
+            reference's ``views_combine`` (its JSON's, default "mean"). "nearest" needs every
+            reference's ``part_mask`` and ``mask="keypoint_link"``.
         camera: the env camera to read / render.
         mask: where the argmin may land: "keypoint_link" (the default: only the pixels of the
             link each keypoint belongs to, e.g. the door handle or the button cap, by the
@@ -119,6 +124,7 @@ class DescriptorKeypoints:
         axes_method: str | None = None,
         surface_offset: bool = True,
         views: bool = True,
+        views_combine: str | None = None,
         threads: int | None = None,
     ):
         if family is not None and family not in FAMILIES:
@@ -129,6 +135,11 @@ class DescriptorKeypoints:
             raise ValueError(f"axes must be 'state' or 'estimate', got {axes!r}")
         if topk < 1:
             raise ValueError(f"topk must be >= 1, got {topk}")
+        from tac_maniskill.keypoints.reference import VIEWS_COMBINE
+
+        if views_combine is not None and views_combine not in VIEWS_COMBINE:
+            raise ValueError(f"views_combine must be None or one of {VIEWS_COMBINE}, got {views_combine!r}")
+        self._views_combine_arg = views_combine
         from tac_maniskill.keypoints.axes import AXES_METHODS
 
         if axes_method is not None and axes_method not in AXES_METHODS:
@@ -166,20 +177,32 @@ class DescriptorKeypoints:
         self.net, self.checkpoint_info = load_checkpoint(ckpt, family=family)
         refs = self._references(family)
         self.references, self.reference, self.family = refs, refs[0], family
-        descs, offsets = [], []
+        self.views_combine = self._views_combine_arg or refs[0].views_combine
+        if self.views_combine == "nearest":
+            if self.mask != "keypoint_link":
+                raise ValueError(f'views_combine="nearest" compares the pixels of the keypoints\' parts: it needs mask="keypoint_link", not {self.mask!r}')
+            missing = [str(r.folder) for r in refs if r.part_mask is None]
+            if missing:
+                raise ReferenceError(f'views_combine="nearest" needs a part_mask in every reference; none in {missing} '
+                                     "(annotate them again with baselines/annotate_reference.py)")
+        descs, offsets, self.view_parts = [], [], []
         for ref in refs:
             with torch.inference_mode():
                 desc = self.net(torch.from_numpy(ref.image)[None])[0]
             px = torch.as_tensor(ref.pixels, dtype=torch.long)
             descs.append(desc[:, px[:, 1], px[:, 0]].T)  # (K, D)
+            if self.views_combine == "nearest":
+                self.view_parts.append(desc[:, torch.from_numpy(ref.part_mask)].T)  # (P, D)
             if ref is refs[0]:
                 self.reference_descriptor_image = desc
             offs = [e.get("surface_offset_object") if isinstance(e, dict) else None for e in (ref.extra or [])]
             if self.surface_offset and (len(offs) != len(ref.names) or any(o is None for o in offs)):
                 raise ReferenceError("surface_offset=True needs a surface_offset_object for every reference keypoint (projected annotation)")
             offsets.append(offs)
-        self.reference_descriptors = torch.stack(descs).mean(0).contiguous()  # (K, D)
-        self.surface_offsets = torch.tensor(offsets, dtype=torch.float32).mean(0) if self.surface_offset else None
+        self.view_descriptors = torch.stack(descs).contiguous()  # (R, K, D)
+        self.reference_descriptors = self.view_descriptors.mean(0).contiguous()  # (K, D)
+        self.view_offsets = torch.tensor(offsets, dtype=torch.float32) if self.surface_offset else None  # (R, K, 3)
+        self.surface_offsets = self.view_offsets.mean(0) if self.surface_offset else None
 
     def _references(self, family: str) -> list[Reference]:
         arg = self._reference_arg
@@ -273,8 +296,11 @@ class DescriptorKeypoints:
         t0 = time.perf_counter()
         desc = self.net(rgb.cpu())  # (B, D, H, W)
         t1 = time.perf_counter()
-        ref = self.reference_descriptors
-        n_k = len(ref)
+        nearest = self.views_combine == "nearest" and len(self.view_descriptors) > 1
+        if nearest and mask is None:
+            raise ValueError('views_combine="nearest" needs the mask of the keypoints\' parts to compare with each view\'s part_mask')
+        n_k = self.view_descriptors.shape[1]
+        chosen = torch.zeros(b, dtype=torch.long)
         points = torch.full((b, n_k, 3), float("nan"))
         pixels = torch.full((b, n_k, 2), -1, dtype=torch.long)
         dist = torch.full((b, n_k), float("inf"))
@@ -291,6 +317,9 @@ class DescriptorKeypoints:
                 reasons.append("no object pixels with valid depth in the image" if mask is not None else "no valid depth in the image")
                 continue
             cd = desc[i][:, rows, cols].T  # (N, D)
+            if nearest:
+                chosen[i] = self._nearest_view(cd)
+            ref = self.view_descriptors[chosen[i]] if nearest else self.reference_descriptors
             dd = torch.cdist(ref, cd)  # (K, N)
             if m_i is not None and m_i.dim() == 3:  # per-keypoint masks (K, H, W)
                 dd = dd.masked_fill(~m_i[:, rows, cols], float("inf"))
@@ -317,7 +346,18 @@ class DescriptorKeypoints:
         points = torch.where(valid[..., None], points, torch.full_like(points, float("nan")))
         t2 = time.perf_counter()
         self.last_descriptors = desc
-        return KeypointResult(points, pixels, dist, valid, reasons, {"network": (t1 - t0) * 1000 / b, "match": (t2 - t1) * 1000 / b})
+        return KeypointResult(points, pixels, dist, valid, reasons, chosen if nearest else None,
+                              {"network": (t1 - t0) * 1000 / b, "match": (t2 - t1) * 1000 / b})
+
+    def _nearest_view(self, part: torch.Tensor) -> int:
+        """The reference view whose part descriptors (``part_mask``) are nearest to ``part``
+        (N, D), the image's candidate pixels: the symmetric chamfer distance, mean nearest
+        distance each way."""
+        scores = []
+        for view in self.view_parts:
+            d = torch.cdist(view, part)
+            scores.append(d.min(1).values.mean() + d.min(0).values.mean())
+        return int(torch.stack(scores).argmin())
 
     def _masks(self, env, cam) -> torch.Tensor | None:
         if self.mask == "none":
@@ -341,7 +381,8 @@ class DescriptorKeypoints:
         self.last, self.last_images = res, cam
         if self.surface_offsets is not None:
             axes = self.object_axes(env, obs).cpu().float()  # (B, 3, 3) columns
-            res.points = res.points + torch.einsum("bij,kj->bki", axes, self.surface_offsets)
+            offsets = self.surface_offsets[None] if res.view is None else self.view_offsets[res.view]  # (1 or B, K, 3)
+            res.points = res.points + torch.einsum("bij,bkj->bki", axes, offsets.expand(len(axes), -1, -1))
         if not res.valid.all() and self.on_invalid == "raise":
             msg = "; ".join(f"env {i}: {r}" for i, r in enumerate(res.reason) if r)
             raise KeypointNotFoundError(f"descriptor keypoints ({self.family}) not found: {msg}")
@@ -365,4 +406,6 @@ class DescriptorKeypoints:
         return out.to(getattr(env, "device", torch.device("cpu")))
 
     def __repr__(self) -> str:
-        return f"DescriptorKeypoints(family={self.family!r}, topk={self.topk}, mask={self.mask!r}, axes={self.axes!r})"
+        combine = getattr(self, "views_combine", None) or self._views_combine_arg
+        return (f"DescriptorKeypoints(family={self.family!r}, topk={self.topk}, mask={self.mask!r}, axes={self.axes!r}"
+                + (f", views_combine={combine!r})" if combine not in (None, "mean") else ")"))

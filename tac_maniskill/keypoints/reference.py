@@ -11,13 +11,19 @@ One reference per family under ``assets/<family>/``: ``reference.png`` (the RGB 
      "annotation": {"mode": "projected" | "interactive", ...provenance...},
      "camera": {"K": 3x3, "E": 3x4},          # of the reference view (optional)
      "object_axes": 3x3,                      # world-frame object axes of the reference object (optional)
-     "more_views": ["views/v3_s0", ...]}      # more annotated references of the family (optional)
+     "more_views": ["views/v3_s0", ...],      # more annotated references of the family (optional)
+     "views_combine": "mean" | "nearest",     # how the provider uses them (optional, default "mean")
+     "part_mask": "part_mask.png"}            # the pixels of the parts the keypoints lie on (optional)
 
 ``more_views`` names folders (relative to this JSON's folder) that each hold a reference of the
-same family and keypoint names: further training objects / poses annotated the same way. The
-descriptor provider matches against the mean of each keypoint's descriptor over all the views
-(``load_reference_views``), which is less tied to one object's look; the first reference stays
-the one drawn in figures.
+same family and keypoint names: further training objects / poses annotated the same way. With
+``views_combine`` "mean" the descriptor provider matches against the mean of each keypoint's
+descriptor over all the views (``load_reference_views``), which is less tied to one object's
+look. With "nearest" it matches each image against the one view whose part looks most like the
+image's part: the symmetric chamfer distance, in descriptor space, between the view's
+``part_mask`` pixels and the image's pixels of the same parts (one view per shape kind, e.g. a
+straight and a strongly curved lever, whose ends sit at different places); every view then
+needs a ``part_mask``. The first reference stays the one drawn in figures.
 
 A pixel is ``[u, v]`` = [column, row] (integer index; its centre is at (u + 0.5, v + 0.5) in
 the intrinsics' coordinates). ``load_reference`` validates everything (format, family, pixels
@@ -52,6 +58,9 @@ REFERENCE_FORMAT = "tac_maniskill.reference_pixels.v1"
 PIXEL_CONVENTION = "[u, v] = [column, row] integer pixel index; centre at (u + 0.5, v + 0.5) in intrinsic_cv coordinates"
 
 
+VIEWS_COMBINE = ("mean", "nearest")  #: how a reference's more_views are used (module docstring)
+
+
 class ReferenceError(ValueError):
     """A reference annotation that cannot be used as it is."""
 
@@ -67,6 +76,8 @@ class Reference:
     object_axes: np.ndarray | None = None  #: (3, 3) columns, world
     extra: dict[str, Any] = field(default_factory=dict)  #: per-keypoint extra fields (list of dicts)
     more_views: list[str] = field(default_factory=list)  #: folders of further references, relative to this one
+    views_combine: str = "mean"  #: how the provider uses more_views, one of VIEWS_COMBINE
+    part_mask: np.ndarray | None = None  #: (H, W) bool: the pixels of the links the keypoints lie on
     folder: Path | None = None  #: where it was loaded from (None: built in memory)
 
     def __post_init__(self):
@@ -144,6 +155,20 @@ def load_reference(family_or_folder: str | Path, family: str | None = None) -> R
     if not isinstance(views, list) or not all(isinstance(v, str) and v for v in views):
         raise ReferenceError(f"{path}: 'more_views' must be a list of folder names, got {views!r}")
     ref.more_views = list(views)
+    ref.views_combine = doc.get("views_combine", "mean")
+    if ref.views_combine not in VIEWS_COMBINE:
+        raise ReferenceError(f"{path}: views_combine {ref.views_combine!r}; allowed {list(VIEWS_COMBINE)}")
+    ref.part_mask = None
+    if doc.get("part_mask") is not None:
+        mask_path = path.parent / doc["part_mask"]
+        if not mask_path.is_file():
+            raise FileNotFoundError(f"{path}: its part mask {mask_path} is missing")
+        mask = np.asarray(imageio.imread(mask_path))
+        if mask.shape[:2] != img.shape[:2]:
+            raise ReferenceError(f"{path}: part mask {mask_path.name} is {mask.shape[1]}x{mask.shape[0]}, the image {img.shape[1]}x{img.shape[0]}")
+        ref.part_mask = (mask[..., 0] if mask.ndim == 3 else mask) > 0
+        if not ref.part_mask.any():
+            raise ReferenceError(f"{path}: part mask {mask_path.name} is empty")
     ref.folder = path.parent
     validate(ref, str(path))
     return ref
@@ -190,6 +215,12 @@ def save_reference(ref: Reference, folder: Path) -> Path:
     }
     if ref.more_views:
         doc["more_views"] = list(ref.more_views)
+    # written only when set, so reference files made before these fields stay byte-identical
+    if ref.views_combine != "mean":
+        doc["views_combine"] = ref.views_combine
+    if ref.part_mask is not None:
+        imageio.imwrite(folder / "part_mask.png", (np.asarray(ref.part_mask, dtype=bool) * 255).astype(np.uint8))
+        doc["part_mask"] = "part_mask.png"
     path = folder / "reference_pixels.json"
     path.write_text(json.dumps(doc, indent=1) + "\n")
     return path
