@@ -4,8 +4,8 @@ optionally with another descriptor model and reference for the task's family.
     python baselines/with_variation_group.py --env-id TAC-DoorOpen-v1 --group varied -- \\
         baselines/pretrain_bc.py --env-id TAC-DoorOpen-v1 --two-level-plan --episodes 40 --out runs/varied/bc/door_s0.zip
     python baselines/with_variation_group.py --env-id TAC-DoorOpen-v1 --group varied \\
-        --descriptor-checkpoint runs/varied/descriptors/door_varied.pt \\
-        --descriptor-reference runs/varied/descriptors/door_varied_reference -- baselines/train_ppo.py --env-id TAC-DoorOpen-v1 ...
+        --descriptor-checkpoint assets/descriptors/door_varied.pt \\
+        --descriptor-reference assets/door_varied -- baselines/train_ppo.py --env-id TAC-DoorOpen-v1 ...
 
 For scripts that have no flag for the variation group (``pretrain_bc.py``, ``train_ppo.py``):
 every ``gym.make(<env id>)`` in this process (and in forked env workers) then makes the group's
