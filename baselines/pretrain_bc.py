@@ -63,8 +63,7 @@ class Args:
     episodes: int = 40
     """scripted episodes, one per train variation 0..episodes-1 (only successful ones are kept)"""
     handle_families: tuple[str, ...] = ()
-    """door: episodes go round these handle families (episode i: family i mod n, its train variation i div n; DAgger the
-    same), and the clone is evaluated on each family's held-out doors (unset: the env's default family only)"""
+    """door: episode i runs on family i mod n at train variation i div n (DAgger too); the clone is evaluated on each family (unset: default family)"""
     priority_levels: int = None  # type: ignore[assignment]  # the task's preset, filled in by __post_init__
     """controllers per step (preset: the task's, as train_ppo uses)"""
     epochs: int = 200
