@@ -11,7 +11,7 @@ task's policy camera, and each is compared with the generator's semantic point (
 e.g. the door descriptors trained on the ``varied`` shapes::
 
     python baselines/bench_keypoints.py --groups TAC-DoorOpen-v1/varied --checkpoint assets/descriptors/door_varied.pt \
-        --reference assets/door_varied --figure-suffix _varied_descriptors --out results/varied/descriptor_keypoints_door_varied_trained.json
+        --reference assets/door_varied --figure-dir results/varied --figure-suffix _varied_descriptors --out results/varied/descriptor_keypoints_door_varied_trained.json
 
 Per env id it prints and writes ``within_1cm``, ``within_2cm``, ``within_5cm`` (fractions of
 keypoints), ``median_cm``, ``ms_per_image`` (network + matching per 128x128 image, median, on
