@@ -248,6 +248,10 @@ def test_reference_part_mask_and_views_combine_roundtrip(tmp_path):
     imageio.imwrite(tmp_path / "masked" / "part_mask.png", np.zeros((H, W + 1), np.uint8))
     with pytest.raises(ReferenceError, match="part mask"):
         load_reference(tmp_path / "masked")
+    with pytest.raises(ReferenceError, match="views_combine 'median'"):  # built in memory: checked the same way
+        Reference("button", np.zeros((H, W, 3), np.uint8), ["button_center"], np.asarray([[3, 4]]), views_combine="median")
+    with pytest.raises(ReferenceError, match="part mask is empty"):
+        Reference("button", np.zeros((H, W, 3), np.uint8), ["button_center"], np.asarray([[3, 4]]), part_mask=np.zeros((H, W), bool))
 
 
 def test_provider_matches_each_image_against_the_nearest_view(tmp_path, monkeypatch):

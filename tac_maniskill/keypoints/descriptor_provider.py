@@ -140,6 +140,7 @@ class DescriptorKeypoints:
         if views_combine is not None and views_combine not in VIEWS_COMBINE:
             raise ValueError(f"views_combine must be None or one of {VIEWS_COMBINE}, got {views_combine!r}")
         self._views_combine_arg = views_combine
+        self.views_combine = views_combine  #: resolved at loading (None: the first reference's)
         from tac_maniskill.keypoints.axes import AXES_METHODS
 
         if axes_method is not None and axes_method not in AXES_METHODS:
@@ -406,6 +407,5 @@ class DescriptorKeypoints:
         return out.to(getattr(env, "device", torch.device("cpu")))
 
     def __repr__(self) -> str:
-        combine = getattr(self, "views_combine", None) or self._views_combine_arg
         return (f"DescriptorKeypoints(family={self.family!r}, topk={self.topk}, mask={self.mask!r}, axes={self.axes!r}"
-                + (f", views_combine={combine!r})" if combine not in (None, "mean") else ")"))
+                + (f", views_combine={self.views_combine!r})" if self.views_combine not in (None, "mean") else ")"))

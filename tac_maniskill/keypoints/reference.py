@@ -102,6 +102,14 @@ def validate(ref: Reference, source: str = "reference") -> None:
         raise ReferenceError(f"{source}: reference pixels outside the {w}x{h} image: {bad}")
     if len(set(ref.names)) != len(ref.names):
         raise ReferenceError(f"{source}: duplicate keypoint names {ref.names}")
+    if ref.views_combine not in VIEWS_COMBINE:
+        raise ReferenceError(f"{source}: views_combine {ref.views_combine!r}; allowed {list(VIEWS_COMBINE)}")
+    if ref.part_mask is not None:
+        mask = np.asarray(ref.part_mask)
+        if mask.shape != (h, w):
+            raise ReferenceError(f"{source}: part mask of shape {mask.shape}, the image is {w}x{h} (need ({h}, {w}))")
+        if not mask.any():
+            raise ReferenceError(f"{source}: the part mask is empty")
 
 
 def reference_dir(family: str) -> Path:
@@ -156,19 +164,13 @@ def load_reference(family_or_folder: str | Path, family: str | None = None) -> R
         raise ReferenceError(f"{path}: 'more_views' must be a list of folder names, got {views!r}")
     ref.more_views = list(views)
     ref.views_combine = doc.get("views_combine", "mean")
-    if ref.views_combine not in VIEWS_COMBINE:
-        raise ReferenceError(f"{path}: views_combine {ref.views_combine!r}; allowed {list(VIEWS_COMBINE)}")
     ref.part_mask = None
     if doc.get("part_mask") is not None:
         mask_path = path.parent / doc["part_mask"]
         if not mask_path.is_file():
             raise FileNotFoundError(f"{path}: its part mask {mask_path} is missing")
         mask = np.asarray(imageio.imread(mask_path))
-        if mask.shape[:2] != img.shape[:2]:
-            raise ReferenceError(f"{path}: part mask {mask_path.name} is {mask.shape[1]}x{mask.shape[0]}, the image {img.shape[1]}x{img.shape[0]}")
         ref.part_mask = (mask[..., 0] if mask.ndim == 3 else mask) > 0
-        if not ref.part_mask.any():
-            raise ReferenceError(f"{path}: part mask {mask_path.name} is empty")
     ref.folder = path.parent
     validate(ref, str(path))
     return ref
