@@ -43,8 +43,8 @@ import torch
 import tyro
 
 import tac_maniskill  # noqa: F401
-from tac_maniskill.keypoints.capture import FAMILIES, group_env_kwargs, render_camera, set_robot_visible
-from tac_maniskill.keypoints.reference import Reference, load_reference, project_to_pixels, reference_dir, save_reference
+from tac_maniskill.keypoints.capture import FAMILIES, group_env_kwargs, object_link_ids, object_mask, render_camera, set_robot_visible
+from tac_maniskill.keypoints.reference import VIEWS_COMBINE, Reference, load_reference, project_to_pixels, reference_dir, save_reference
 
 
 @dataclass
@@ -71,8 +71,6 @@ def render_reference(family: str, variation: int, seed: int, hide_robot: bool, e
         if hide_robot:
             set_robot_visible(u, False)
         cam = render_camera(u, "base_camera")
-        from tac_maniskill.keypoints.capture import object_link_ids, object_mask
-
         parts = object_mask(cam["segmentation"], object_link_ids(u, list(u._keypoint_groups)))[0]  # the links the keypoints lie on
         return {
             "part_mask": parts.numpy(),
@@ -214,8 +212,6 @@ def annotate(family: str, args: Args) -> Path:
 
 def main(args: Args) -> None:
     torch.set_num_threads(1)
-    from tac_maniskill.keypoints.reference import VIEWS_COMBINE
-
     if args.views_combine is not None and args.views_combine not in VIEWS_COMBINE:
         raise ValueError(f"--views-combine {args.views_combine!r}: allowed {list(VIEWS_COMBINE)}")
     families = list(FAMILIES) if args.family == "all" else [args.family]
