@@ -130,7 +130,7 @@ class TargetSource:
     def reset(self, obs: Any, rows: Optional[torch.Tensor] = None) -> Targets:
         """After the env's reset (``rows``: only those envs, after a partial reset): read the
         robot base pose and the provider."""
-        self.frame.update()
+        self.frame.update(self.env.agent)  # a reconfiguring reset built a new agent
         self._read(obs, rows)
         return self._targets
 

@@ -188,6 +188,36 @@ def test_closed_loop_action_is_the_controller_output_through_ee_delta_to_action(
     env.close()
 
 
+def test_commands_follow_the_live_robot_after_a_reset_rebuilds_the_scene():
+    # Training envs draw a new variation by reconfiguring, which builds a new agent; commands
+    # computed from the old agent's (frozen) TCP would send the arm astray from then on.
+    env = TACWrapper(gym.make("TAC-BlockTumble-v1", obs_mode="state", split="train", reconfiguration_freq=1), "manual")
+    env.reset(seed=0)
+    first_agent = env.unwrapped.agent
+    env.step(env.controllers.index("pos(err)@kp0"))
+    env.reset(seed=1)
+    assert env.unwrapped.agent is not first_agent  # the scene was rebuilt
+    sent, states = [], []
+    inner = env.env
+    step = inner.step
+
+    def spy(action):
+        p, _ = tcp_pose_in_base(env.unwrapped.agent)
+        states.append(p.clone())
+        sent.append(action.clone())
+        return step(action)
+
+    inner.step = spy
+    env.step(env.controllers.index("pos(err)@kp0"))
+    kp = env.targets.keypoints[:, 0]
+    base = env.unwrapped  # the tasks' robot base is world-aligned: base frame = world minus its origin
+    torch.testing.assert_close(kp, base.semantic_keypoints()[:, 0] - base.agent.robot.root.pose.p)
+    for p, a in zip(states, sent):
+        expected = ee_delta_to_action(kp - p, torch.zeros(1, 3), env.controllers.default_gripper, DEFAULT_ACTION_CONFIG)
+        torch.testing.assert_close(a, expected, atol=1e-5, rtol=1e-4)
+    env.close()
+
+
 def test_observation_appends_keypoints_relative_to_the_tcp_and_object_axes():
     env = TACWrapper(_make("TAC-BlockTumble-v1"), "keypoints+axes")
     obs, _ = env.reset(seed=0)

@@ -21,8 +21,11 @@ class RobotFrame:
     """Conversions between the world frame and the robot base frame of ``agent``.
 
     The root pose is read when built and on :meth:`update` (the wrapper calls it at reset; the
-    base is fixed during an episode). With an identity root rotation, the usual case (the TAC
-    tasks' base is world-aligned), the conversions are translations only.
+    base is fixed during an episode). A reset that reconfigures the scene builds a new agent, so
+    the one who owns the frame passes the env's current agent to :meth:`update` at every reset:
+    an old agent's poses are those of a scene that no longer steps. With an identity root
+    rotation, the usual case (the TAC tasks' base is world-aligned), the conversions are
+    translations only.
 
     Args:
         agent: a ManiSkill agent (``env.unwrapped.agent``): ``robot.root.pose`` and ``tcp.pose``.
@@ -32,8 +35,10 @@ class RobotFrame:
         self.agent = agent
         self.update()
 
-    def update(self) -> None:
-        """Read the root pose again."""
+    def update(self, agent=None) -> None:
+        """Read the root pose again (of ``agent`` from now on, when given)."""
+        if agent is not None:
+            self.agent = agent
         root = self.agent.robot.root.pose
         self.p = root.p  # (B, 3) base origin in the world, m
         self.R = quaternion_to_matrix(root.q)  # (B, 3, 3), base -> world
