@@ -39,7 +39,7 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from tac_maniskill.cli import EnvId, check_choices, task_cli
-from tac_maniskill.rl.envs import check_env_id, check_keypoints, make_policy_env
+from tac_maniskill.rl.envs import check_env_id, check_handle_families, check_keypoints, make_policy_env
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.rl.ppo_with_demos import demo_losses
 from tac_maniskill.rl.presets import PAPER_PPO
@@ -119,17 +119,7 @@ def _check(args: Args) -> None:
     for flag, value in (("--keypoints", args.keypoints), ("--eval-keypoints", args.eval_keypoints)):
         if value is not None:
             check_keypoints(value, flag)
-    if args.handle_families:
-        from tac_maniskill.assets.variations import TASK_GROUPS
-
-        if args.env_id != "TAC-DoorOpen-v1":
-            raise ValueError(f"--handle-families is only for TAC-DoorOpen-v1, not {args.env_id}")
-        allowed = list(TASK_GROUPS["door_open"])
-        for family in args.handle_families:
-            if family not in allowed:
-                raise ValueError(f"--handle-families {family!r}: not a handle family; allowed {allowed}")
-        if len(set(args.handle_families)) != len(args.handle_families):
-            raise ValueError(f"--handle-families {list(args.handle_families)}: a family is named twice")
+    check_handle_families(args.env_id, args.handle_families)
     if args.out.suffix != ".zip":
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 

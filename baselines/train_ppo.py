@@ -47,7 +47,7 @@ import numpy as np
 from tqdm import tqdm
 
 from tac_maniskill.cli import EnvId, Method, check_choices, task_cli
-from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, check_env_id, check_keypoints, check_method, env_factory
+from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, check_env_id, check_handle_families, check_keypoints, check_method, env_factory
 from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
 from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
@@ -66,7 +66,7 @@ DEFAULT_EVALS_PER_RUN = 10
 DEFAULT_MIN_EVAL_EVERY = 25_000
 #: Settings of a run that --resume must not change (a run folder holds one configuration).
 RESUME_FIXED = ("method", "rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef", "learning_rate", "keypoints",
-                "priority_levels")
+                "priority_levels", "handle_families")
 #: Fields whose default is the task's preset: left out (None) when an Args is made, they are
 #: filled in from the registry (a config.json written before that holds None for them, too).
 TASK_PRESET_FIELDS = ("total_steps", "priority_levels", "ent_coef", "learning_rate")
@@ -94,7 +94,11 @@ class Args:
     eval_sampled: bool = True
     """also evaluate with actions sampled from the policy, not only its most likely ones"""
     keypoints: str = "descriptor"
-    """keypoint provider: descriptor, ground_truth or ground_truth:<name>[,<name>...]"""
+    """keypoint provider: descriptor, ground_truth, ground_truth:<name>[,<name>...] or jittered:<name>"""
+    eval_keypoints: Optional[str] = None
+    """keypoint provider of the held-out evaluations (unset: --keypoints)"""
+    handle_families: tuple[str, ...] = ()
+    """door: env process i trains on handle family i mod n, evaluations run on each (unset: the default family)"""
     priority_levels: int = None  # type: ignore[assignment]
     """TAC methods: controllers composed per step (preset: the task's)"""
     ent_coef: float = None  # type: ignore[assignment]
@@ -149,6 +153,7 @@ class Args:
         fields = {f.name: f for f in dataclasses.fields(cls)}
         kw = {key: Path(value) if value is not None and "Path" in str(fields[key].type) else value
               for key, value in config.items() if key in fields}
+        kw = {key: tuple(value) if isinstance(value, list) else value for key, value in kw.items()}  # JSON stores tuples as lists
         return cls(**kw)
 
 
@@ -199,6 +204,12 @@ def _validate(args: Args) -> int:
     if name in METHODS and name != args.method:
         raise ValueError(f"--exp-name {name!r} is the default name of method {name}'s runs; pick another name for a {args.method} run")
     check_keypoints(args.keypoints)
+    if args.eval_keypoints is not None:
+        check_keypoints(args.eval_keypoints, "eval_keypoints")
+    check_handle_families(args.env_id, args.handle_families)
+    if args.handle_families and (args.sim_backend != "physx_cpu" or args.num_envs % len(args.handle_families)):
+        raise ValueError(f"--handle-families {list(args.handle_families)}: needs CPU env processes, --num-envs a multiple of "
+                         f"{len(args.handle_families)} (one process per family or more), not {args.num_envs} on {args.sim_backend}")
     if args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
@@ -342,28 +353,43 @@ def save_checkpoint(model, out: Path, state: dict) -> None:
 
 def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs | None = None) -> dict:
     """Held-out success with the policy's most likely actions (``success_rate``) and, with
-    ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded)."""
-    kw = dict(keypoints=args.keypoints, seed=args.seed, priority_levels=args.priority_levels, envs=envs)
+    ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded). With
+    ``--handle-families`` each family's held-out doors are run: the rates are the mean over the
+    families, ``per_family`` holds each."""
+    kw = dict(keypoints=args.eval_keypoints or args.keypoints, seed=args.seed, priority_levels=args.priority_levels, envs=envs)
+    families = args.handle_families or (None,)
     t, c = time.perf_counter(), time.process_time()
-    res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), **kw)
-    entry = {"env_steps": int(model.num_timesteps), "success_rate": res["success_rate"]}
-    logger.record("eval/success_rate", res["success_rate"])
-    if args.eval_sampled:
+    modes = {"success_rate": True, "success_rate_sampled": False} if args.eval_sampled else {"success_rate": True}
+    rates: dict[str, dict] = {key: {} for key in modes}
+    results = {}
+    for key, deterministic in modes.items():
         import torch
 
         rng = torch.get_rng_state()
-        torch.manual_seed(args.seed + int(model.num_timesteps))
-        sampled = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), deterministic=False, **kw)
+        if not deterministic:
+            torch.manual_seed(args.seed + int(model.num_timesteps))
+        for family in families:
+            res = evaluate_policy(model, args.env_id, args.method, range(args.eval_variations), deterministic=deterministic,
+                                  handle_family=family, **kw)
+            rates[key][family] = res["success_rate"]
+            results.setdefault(family, res)
         torch.set_rng_state(rng)  # training's own sampling stream is left as it was
-        entry["success_rate_sampled"] = sampled["success_rate"]
-        logger.record("eval/success_rate_sampled", sampled["success_rate"])
+    entry = {"env_steps": int(model.num_timesteps)}
+    for key, per in rates.items():
+        entry[key] = float(np.mean(list(per.values())))
+        logger.record(f"eval/{key}", entry[key])
+        if args.handle_families:
+            for family, rate in per.items():
+                logger.record(f"eval/{key}/{family}", rate)
+    if args.handle_families:
+        entry["per_family"] = {f: {key: rates[key][f] for key in rates} for f in families}
     entry["eval_s"], entry["eval_cpu_s"] = round(time.perf_counter() - t, 2), round(time.process_time() - c, 2)
     entry["wall_s"] = round(time.time() - state["start_time"], 1)
     state.setdefault("evals", []).append(entry)
     logger.dump(model.num_timesteps)
     write_json(out / "eval.json", state["evals"])
     write_json(out / "state.json", state)
-    return res
+    return results[families[0]]
 
 
 def make_model(args: Args, venv, algo=None, tensorboard_log: str | None = None):
@@ -451,7 +477,8 @@ def _train(args: Args) -> Path:
 
         venv = make_batched_vec_env(num_envs=args.num_envs, sim_backend=args.sim_backend, **env_kwargs)
     else:
-        fns = [env_factory(**env_kwargs) for _ in range(args.num_envs)]
+        families = args.handle_families or (None,)
+        fns = [env_factory(**env_kwargs, handle_family=families[i % len(families)]) for i in range(args.num_envs)]
         venv = SubprocVecEnv(fns, start_method="forkserver") if args.num_envs > 1 else DummyVecEnv(fns)
     venv.seed(args.seed)
     demos = None

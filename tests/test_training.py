@@ -333,3 +333,45 @@ def test_action_log_records_what_the_simulator_was_asked_and_replays(tmp_path):
     assert policy_steps == 6 and seconds > 0 and cpu_seconds > 0
     with pytest.raises(ValueError, match="--record-actions needs one CPU env process"):
         train_ppo.main(small_args(tmp_path, record_actions=path, num_envs=2))
+
+
+def test_handle_families_train_one_process_per_family_and_evaluate_each(tmp_path, monkeypatch):
+    made, evaluated = [], []
+    real_factory, real_eval = train_ppo.env_factory, train_ppo.evaluate_policy
+
+    def factory(**kw):
+        made.append(kw["handle_family"])
+        return real_factory(**kw)
+
+    def spy_eval(model, env_id, method, variations, handle_family=None, keypoints=None, **kw):
+        evaluated.append((handle_family, keypoints))
+        return real_eval(model, env_id, method, variations, handle_family=handle_family, keypoints=keypoints, **kw)
+
+    monkeypatch.setattr(train_ppo, "env_factory", factory)
+    monkeypatch.setattr(train_ppo, "evaluate_policy", spy_eval)
+    args = small_args(tmp_path, env_id="TAC-DoorOpen-v1", method="tac_keypoints_axes", keypoints="jittered:handle_top",
+                      eval_keypoints="ground_truth:handle_top", priority_levels=2, handle_families=("simple", "config_a"),
+                      num_envs=2, total_steps=240, eval_every=240, eval_sampled=False)
+    out = train_ppo.main(args)
+    assert made == ["simple", "config_a"]
+    assert evaluated == [("simple", "ground_truth:handle_top"), ("config_a", "ground_truth:handle_top")]
+    entry = json.loads((out / "eval.json").read_text())[-1]
+    per = entry["per_family"]
+    assert set(per) == {"simple", "config_a"}
+    assert entry["success_rate"] == pytest.approx((per["simple"]["success_rate"] + per["config_a"]["success_rate"]) / 2)
+    assert json.loads((out / "config.json").read_text())["handle_families"] == ["simple", "config_a"]
+
+
+def test_handle_families_bad_inputs(tmp_path):
+    door = dict(env_id="TAC-DoorOpen-v1", method="tac_keypoints_axes", keypoints="ground_truth")
+    with pytest.raises(ValueError, match="--handle-families is only for TAC-DoorOpen-v1"):
+        train_ppo.main(small_args(tmp_path, handle_families=("simple",)))
+    with pytest.raises(ValueError, match=r"--handle-families 'round': not a handle family; allowed \['simple'"):
+        train_ppo.main(small_args(tmp_path, **door, handle_families=("round",)))
+    with pytest.raises(ValueError, match="a family is named twice"):
+        train_ppo.main(small_args(tmp_path, **door, handle_families=("simple", "simple"), num_envs=2))
+    with pytest.raises(ValueError, match="--num-envs a multiple of 2 .* not 3"):
+        train_ppo.main(small_args(tmp_path, **door, handle_families=("simple", "config_a"), num_envs=3))
+    with pytest.raises(ValueError, match="eval_keypoints='nowhere'"):
+        train_ppo.main(small_args(tmp_path, **door, eval_keypoints="nowhere"))
+    assert not any(tmp_path.rglob("state.json"))

@@ -56,6 +56,23 @@ def check_keypoints(keypoints: str, what: str = "keypoints") -> None:
         raise ValueError(f"{what}={keypoints!r}: allowed 'descriptor', 'ground_truth', 'ground_truth:<name>[,<name>...]' or 'jittered:<name>'")
 
 
+def check_handle_families(env_id: str, families, flag: str = "--handle-families") -> None:
+    """Door handle families a run goes round: door only, each a family, none named twice (a
+    ValueError naming ``flag``, the bad value and what is allowed)."""
+    if not families:
+        return
+    from tac_maniskill.assets.variations import TASK_GROUPS
+
+    if env_id != "TAC-DoorOpen-v1":
+        raise ValueError(f"{flag} is only for TAC-DoorOpen-v1, not {env_id}")
+    allowed = list(TASK_GROUPS["door_open"])
+    for family in families:
+        if family not in allowed:
+            raise ValueError(f"{flag} {family!r}: not a handle family; allowed {allowed}")
+    if len(set(families)) != len(families):
+        raise ValueError(f"{flag} {list(families)}: a family is named twice")
+
+
 class ActionLog(gym.Wrapper):
     """Keeps the actions sent to the task env, episode by episode, and writes them to ``path``
     (``.npz``: ``actions`` (T, A) float32, ``episode_starts`` (E,) indices into ``actions``,
