@@ -19,7 +19,8 @@ import ship
 import train_ppo
 
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = ("train_ppo", "report", "run_experiments", "evaluate_random", "bench_training", "ppo_gradient_check", "pretrain_bc", "ship")
+SCRIPTS = ("train_ppo", "report", "run_experiments", "evaluate_random", "bench_training", "ppo_gradient_check", "pretrain_bc", "ship",
+           "bc_feature_probe")
 
 
 @pytest.mark.parametrize("name", SCRIPTS)
