@@ -164,39 +164,9 @@ def test_reward_is_the_sum_over_the_hold():
     env.close()
 
 
-def test_closed_loop_action_is_the_controller_output_through_ee_delta_to_action():
-    env = TACWrapper(_make(), "keypoints+axes", hold_steps=2)
-    env.reset(seed=0)
-    sent = []
-    inner = env.env
-    step = inner.step
-    states = []
-
-    def spy(action):
-        p, _ = tcp_pose_in_base(env.unwrapped.agent)
-        states.append(p.clone())
-        sent.append(action.clone())
-        return step(action)
-
-    inner.step = spy
-    env.step(env.controllers.index("pos(err)@kp0"))
-    kp = env.targets.keypoints[:, 0]
-    for p, a in zip(states, sent):  # recomputed from the current TCP every control step
-        expected = ee_delta_to_action(kp - p, torch.zeros(1, 3), env.controllers.default_gripper, DEFAULT_ACTION_CONFIG)
-        torch.testing.assert_close(a, expected, atol=1e-5, rtol=1e-4)
-    assert not torch.allclose(sent[0], sent[1])
-    env.close()
-
-
-def test_commands_follow_the_live_robot_after_a_reset_rebuilds_the_scene():
-    # Training envs draw a new variation by reconfiguring, which builds a new agent; commands
-    # computed from the old agent's (frozen) TCP would send the arm astray from then on.
-    env = TACWrapper(gym.make("TAC-BlockTumble-v1", obs_mode="state", split="train", reconfiguration_freq=1), "manual")
-    env.reset(seed=0)
-    first_agent = env.unwrapped.agent
-    env.step(env.controllers.index("pos(err)@kp0"))
-    env.reset(seed=1)
-    assert env.unwrapped.agent is not first_agent  # the scene was rebuilt
+def _step_reaching_kp0(env):
+    """One policy step of ``pos(err)@kp0``, checking that every control step sent the position
+    law's command from the live TCP (base frame) to keypoint 0; returns the commands sent."""
     sent, states = [], []
     inner = env.env
     step = inner.step
@@ -209,12 +179,34 @@ def test_commands_follow_the_live_robot_after_a_reset_rebuilds_the_scene():
 
     inner.step = spy
     env.step(env.controllers.index("pos(err)@kp0"))
+    inner.step = step
     kp = env.targets.keypoints[:, 0]
-    base = env.unwrapped  # the tasks' robot base is world-aligned: base frame = world minus its origin
-    torch.testing.assert_close(kp, base.semantic_keypoints()[:, 0] - base.agent.robot.root.pose.p)
     for p, a in zip(states, sent):
         expected = ee_delta_to_action(kp - p, torch.zeros(1, 3), env.controllers.default_gripper, DEFAULT_ACTION_CONFIG)
         torch.testing.assert_close(a, expected, atol=1e-5, rtol=1e-4)
+    return sent
+
+
+def test_closed_loop_action_is_the_controller_output_through_ee_delta_to_action():
+    env = TACWrapper(_make(), "keypoints+axes", hold_steps=2)
+    env.reset(seed=0)
+    sent = _step_reaching_kp0(env)
+    assert len(sent) == 2 and not torch.allclose(sent[0], sent[1])  # recomputed from the current TCP every control step
+    env.close()
+
+
+def test_commands_follow_the_live_robot_after_a_reset_rebuilds_the_scene():
+    # Training envs draw a new variation by reconfiguring, which builds a new agent; commands
+    # computed from the old agent's (frozen) TCP would send the arm astray from then on.
+    env = TACWrapper(gym.make("TAC-BlockTumble-v1", obs_mode="state", split="train", reconfiguration_freq=1), "manual")
+    env.reset(seed=0)
+    first_agent = env.unwrapped.agent
+    env.step(env.controllers.index("pos(err)@kp0"))
+    env.reset(seed=1)
+    assert env.unwrapped.agent is not first_agent  # the scene was rebuilt
+    base = env.unwrapped  # the tasks' robot base is world-aligned: base frame = world minus its origin
+    torch.testing.assert_close(env.targets.keypoints[:, 0], base.semantic_keypoints()[:, 0] - base.agent.robot.root.pose.p)
+    assert len(_step_reaching_kp0(env)) == 2
     env.close()
 
 
