@@ -4,8 +4,8 @@
 
 Fits the clone's network shape (an MLP, tanh, one softmax head per priority level) on a
 ``.demos.npz`` that ``pretrain_bc.py`` cached, with each input set of ``--features``, and reports
-the held-out action accuracy (every level right) on the episodes ``pretrain_bc`` holds out (its
-draw: episode e is held out when ``default_rng(seed + 1).random(n)[e] < holdout``):
+the held-out action accuracy (every level right) on the episodes ``pretrain_bc`` holds out
+(``rl.ppo_with_demos.heldout_steps``):
 
 - ``obs``: the policy's observation, as the clone sees it;
 - ``obs+time``: and the policy step in the episode (/ 240);
@@ -28,6 +28,8 @@ import numpy as np
 import torch
 import tyro
 from torch import nn
+
+from tac_maniskill.rl.ppo_with_demos import heldout_steps
 
 
 @dataclass
@@ -74,12 +76,14 @@ def episode_time(episode: np.ndarray) -> np.ndarray:
 
 
 def features(name: str, obs: np.ndarray, actions: np.ndarray, episode: np.ndarray, n: int) -> np.ndarray:
+    """The inputs ``name`` (module docstring) stands for, one row per demonstration step."""
     if name == "obs":
         return obs
     if name == "obs+time":
         return np.c_[obs, episode_time(episode)[:, None] / 240.0]
-    if name.startswith("obs+prev") and name[len("obs+prev"):].isdigit() and int(name[len("obs+prev"):]) >= 1:
-        return np.c_[obs, previous_actions(actions, episode, n, int(name[len("obs+prev"):]))]
+    lags = name.removeprefix("obs+prev")
+    if lags != name and lags.isdigit() and int(lags) >= 1:
+        return np.c_[obs, previous_actions(actions, episode, n, int(lags))]
     raise ValueError(f"--features {name!r}: allowed obs, obs+time or obs+prev<k> (k >= 1)")
 
 
@@ -118,11 +122,10 @@ def main(args: Args) -> dict:
     n = int(actions.max()) + 1
     for name in args.features:  # every name checked before any fit
         features(name, obs[:2], actions[:2], episode[:2], n)
-    n_ep = int(episode.max()) + 1
-    held = (np.random.default_rng(args.seed + 1).random(n_ep) < args.holdout)[episode]
+    held = heldout_steps(episode, args.seed, args.holdout)
     if not held.any():
         raise ValueError(f"{args.demos}: no episode held out at --holdout {args.holdout}; the probe needs some")
-    out: dict = {"demos": str(args.demos), "episodes": n_ep, "steps": int(len(episode)), "heldout_steps": int(held.sum()),
+    out: dict = {"demos": str(args.demos), "episodes": int(episode.max()) + 1, "steps": int(len(episode)), "heldout_steps": int(held.sum()),
                  "hidden": args.hidden, "epochs": args.epochs, "features": {}, "fractions": {}}
     train = np.flatnonzero(~held)
     for name in args.features:

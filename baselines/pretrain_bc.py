@@ -41,7 +41,7 @@ import tac_maniskill  # noqa: F401  (registers the tasks)
 from tac_maniskill.cli import EnvId, check_choices, task_cli
 from tac_maniskill.rl.envs import check_env_id, check_handle_families, check_keypoints, make_policy_env
 from tac_maniskill.rl.evaluation import evaluate_policy
-from tac_maniskill.rl.ppo_with_demos import demo_losses
+from tac_maniskill.rl.ppo_with_demos import demo_losses, heldout_steps
 from tac_maniskill.rl.presets import PAPER_PPO
 from tac_maniskill.rl.runs import write_json
 from tac_maniskill.scripted import ScriptConfig, run_episode, script_for
@@ -231,9 +231,7 @@ def fit(model, demos: dict, args: Args, tag: str = "bc") -> dict:
 
     policy = model.policy
     rng = np.random.default_rng(args.seed)
-    # an episode's held-out draw depends on its number only, so it stays out in every refit
-    n_ep = int(demos["episode"].max()) + 1
-    is_held = (np.random.default_rng(args.seed + 1).random(n_ep) < args.holdout)[demos["episode"]] if n_ep > 1 else np.zeros(len(demos["episode"]), bool)
+    is_held = heldout_steps(demos["episode"], args.seed, args.holdout)
     obs = torch.as_tensor(demos["obs"])
     act = torch.as_tensor(demos["actions"])
     ret = torch.as_tensor(demos["returns"])

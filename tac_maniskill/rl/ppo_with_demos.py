@@ -30,6 +30,16 @@ def demo_losses(policy, obs: torch.Tensor, actions: torch.Tensor, returns: torch
     return nll, v_mse
 
 
+def heldout_steps(episode: np.ndarray, seed: int, holdout: float) -> np.ndarray:
+    """Which demonstration steps a clone holds out (bool, per step): episode e is held out when
+    ``default_rng(seed + 1).random(n)[e] < holdout``, so the draw depends on the episode's number
+    only and an episode stays out in every refit (none with a single episode)."""
+    n_ep = int(episode.max()) + 1
+    if n_ep <= 1:
+        return np.zeros(len(episode), bool)
+    return (np.random.default_rng(seed + 1).random(n_ep) < holdout)[episode]
+
+
 def load_demonstrations(path: Path, observation_space: gym.Space, action_space: gym.Space) -> tuple[np.ndarray, np.ndarray]:
     """``(obs, actions)`` of a ``.demos.npz`` written by ``baselines/pretrain_bc.py``, checked
     against the spaces of the run that will use them (ValueError naming the mismatch)."""
