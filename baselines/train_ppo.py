@@ -356,6 +356,8 @@ def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs |
     ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded). With
     ``--handle-families`` each family's held-out doors are run: the rates are the mean over the
     families, ``per_family`` holds each."""
+    import torch
+
     kw = dict(keypoints=args.eval_keypoints or args.keypoints, seed=args.seed, priority_levels=args.priority_levels, envs=envs)
     families = args.handle_families or (None,)
     t, c = time.perf_counter(), time.process_time()
@@ -363,8 +365,6 @@ def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs |
     rates: dict[str, dict] = {key: {} for key in modes}
     results = {}
     for key, deterministic in modes.items():
-        import torch
-
         rng = torch.get_rng_state()
         if not deterministic:
             torch.manual_seed(args.seed + int(model.num_timesteps))
