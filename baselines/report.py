@@ -13,7 +13,9 @@ defaults, the others are variants, and runs started from another model's weights
 table), ``<out>/summary.json`` (``{env id: {exp name: {mean, std, seeds, env_steps,
 steps_to_<t>, sampled, method, settings}}}``, ``settings``: those that differ from
 train_ppo's defaults) and ``<out>/curves_<env id>.png`` (success vs env steps, mean ± std over
-seeds, every group). Each run's config and history is copied to
+seeds, every group) and ``<out>/in_progress.md`` (each unfinished run: its steps so far of its
+budget and its latest held-out evaluation, so a grid can be watched while it runs; its runs are
+in no other table until they finish). Each finished run's config and history is copied to
 ``<out>/runs/<env id>/<exp name>/seed<k>.json``, and the copies already there are reported too
 (``--no-keep-committed`` reports only what is under ``--run-dir``).
 """
@@ -105,6 +107,43 @@ def _finished_runs(run_dir: Path) -> dict:
             continue
         found[config["env_id"], config["exp_name"], folder.name] = (config, json.loads(path.read_text()), str(folder))
     return found
+
+
+def unfinished_runs(run_dirs: list[Path]) -> list[dict]:
+    """The unfinished train_ppo runs under ``run_dirs`` (a ``state.json`` without ``finished``):
+    env id, exp name, seed folder, the policy steps of its last checkpoint, its budget
+    (``total_steps``) and its latest held-out evaluation (None before the first)."""
+    rows = []
+    for run_dir in run_dirs:
+        for state_file in sorted(run_dir.glob("*/*/seed*/state.json")):
+            state = json.loads(state_file.read_text())
+            if state.get("finished", False):
+                continue
+            folder = state_file.parent
+            if folder.parts[-3] not in ENV_IDS:  # a folder set aside under the run dir, not a run of a task
+                continue
+            config = state.get("config", {})
+            evals = json.loads((folder / "eval.json").read_text()) if (folder / "eval.json").exists() else state.get("evals", [])
+            rows.append({"env_id": folder.parts[-3], "exp_name": config.get("exp_name") or folder.parts[-2], "seed": folder.name,
+                         "steps": int(state.get("timesteps", 0)), "total_steps": config.get("total_steps"),
+                         "last_eval": evals[-1] if evals else None, "folder": str(folder)})
+    return rows
+
+
+def progress_table(rows: list[dict]) -> str:
+    """``in_progress.md``: one line per unfinished run."""
+    lines = ["Unfinished runs (not in the results tables until they finish; steps: the last checkpoint's):", "",
+             "| task | exp name | seed | policy steps / budget | latest held-out evaluation: steps, greedy / sampled |",
+             "|---|---|---|---|---|"]
+    for r in rows:
+        e = r["last_eval"]
+        sampled = f" / {e['success_rate_sampled']:.3f}" if e and "success_rate_sampled" in e else ""
+        last = f"{_steps(e['env_steps'])}: {e['success_rate']:.3f}{sampled}" if e else "none yet"
+        budget = _steps(r["total_steps"]) if r["total_steps"] else "?"
+        lines.append(f"| {r['env_id']} | {r['exp_name']} | {r['seed']} | {_steps(r['steps'])} / {budget} | {last} |")
+    if not rows:
+        lines.append("| – | none | – | – | – |")
+    return "\n".join(lines) + "\n"
 
 
 def _committed_runs(out: Path) -> dict:
@@ -415,7 +454,9 @@ def main(args: Args) -> dict:
     (args.out / "table.md").write_text(text)
     (args.out / "headline.md").write_text(headline_table(summary, args.threshold))
     plot_curves(runs, args.out, random)
-    print(text)
+    progress = progress_table(unfinished_runs(run_dirs))
+    (args.out / "in_progress.md").write_text(progress)
+    print(text + "\n" + progress)
     return summary
 
 

@@ -143,3 +143,27 @@ def test_committed_copies_need_their_config(tmp_path):
     with pytest.raises(ValueError, match=r"tac_manual\+minibatch4/seed0\.json is an evaluation history without its run's config .*"
                                          r"python scripts/convert_results_to_exp_names\.py"):
         _report(tmp_path, tmp_path / "gone", keep_committed=True)
+
+
+def test_unfinished_runs_are_listed_in_progress_and_kept_out_of_the_results(tmp_path):
+    runs = tmp_path / "runs"
+    _finished_runs(runs, {"tac_manual": 0.9})
+    running = runs / "TAC-BlockTumble-v1" / "tac_keypoints_axes" / "seed1"
+    running.mkdir(parents=True)
+    (running / "eval.json").write_text(json.dumps(_evals([(50_000, 0.4, 0.6), (100_000, 0.7333, 0.8)])))
+    (running / "state.json").write_text(json.dumps({"finished": False, "timesteps": 130_000,
+                                                    "config": {"method": "tac_keypoints_axes", "total_steps": 500_000}}))
+    aside = runs / "_discarded" / "tac_manual" / "seed0"
+    aside.mkdir(parents=True)
+    (aside / "state.json").write_text(json.dumps({"finished": False, "timesteps": 5}))
+    fresh = runs / "TAC-DoorOpen-v1" / "tac_manual" / "seed0"
+    fresh.mkdir(parents=True)
+    (fresh / "state.json").write_text(json.dumps({"finished": False, "timesteps": 10_000, "config": {"total_steps": 1_000_000}}))
+    summary = report.main(report.Args(run_dir=[runs], out=tmp_path / "out", sampled_dir=None, clone_dir=None, random_dir=None,
+                                      keep_committed=False))
+    assert "tac_keypoints_axes" not in summary["TAC-BlockTumble-v1"] and "TAC-DoorOpen-v1" not in summary
+    text = (tmp_path / "out" / "in_progress.md").read_text()
+    assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | seed1 | 130k / 500k | 100k: 0.733 / 0.800 |" in text
+    assert "| TAC-DoorOpen-v1 | tac_manual | seed0 | 10k / 1000k | none yet |" in text
+    assert "| TAC-BlockTumble-v1 | tac_manual |" not in text  # finished: in the results, not here
+    assert "_discarded" not in text
