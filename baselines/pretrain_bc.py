@@ -22,7 +22,8 @@ Writes the SB3 ``.zip`` (load it with ``PPO.load`` or pass it to ``train_ppo --i
 DAgger round the clone's success while collecting, and the held-out test success of the final
 policy (greedy and sampled; ``--eval-keypoints descriptor`` evaluates it with descriptor
 keypoints). The scripted demonstrations are cached in ``<out>.demos.npz`` (reused when the
-arguments match; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
+arguments match, extended when only ``--episodes`` grew: every episode is seeded by its number,
+so the cached ones are the first of the longer run; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
 """
 
 from __future__ import annotations
@@ -148,11 +149,12 @@ def episode_doors(args: Args, episodes, num_train: int | None = None) -> list[tu
 
 
 def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str, actor=None, keep_failures: bool = False,
-                      first_episode: int = 0) -> dict:
+                      first_episode: int = 0, allow_empty: bool = False) -> dict:
     """Episodes on train ``doors`` (``(handle family or None, variation)``, :func:`episode_doors`)
     with the script labelling every step (executing its own choice, or ``actor``'s: DAgger);
     ``{"obs", "actions", "returns", "episode"}`` of the kept episodes (successful ones unless
-    ``keep_failures``), numbered from ``first_episode``, and per-episode ``records``."""
+    ``keep_failures``), numbered from ``first_episode``, and per-episode ``records`` (with
+    ``allow_empty``, only the records when none was kept; else that is a RuntimeError)."""
     script_cls, _ = script_for(_script_args(args))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
@@ -171,14 +173,25 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
         returns.append(discounted_returns(np.asarray([rw for _, _, rw in steps]), gamma))
         episode.append(np.full(len(steps), first_episode + len(obs) - 1))
     if not obs:
+        if allow_empty:
+            return {"records": records}
         raise RuntimeError(f"no scripted episode succeeded on train variations {list(doors)}: nothing to clone")
     return {"obs": np.concatenate(obs), "actions": np.concatenate(actions), "returns": np.concatenate(returns),
             "episode": np.concatenate(episode), "records": records}
 
 
-def collect_demos(args: Args, keypoints: str, levels: int) -> dict:
-    """The script's own successful episodes on train variations 0..episodes-1."""
-    return labelled_episodes(args, keypoints, levels, episode_doors(args, range(args.episodes)), f"demos {args.env_id}")
+def merge_episodes(data: dict, new: dict) -> dict:
+    """``data`` followed by ``new`` (whose episode numbers continue ``data``'s; ``new`` may hold
+    records only, when none of its episodes was kept)."""
+    merged = {k: np.concatenate([data[k], new[k]]) if k in new else data[k] for k in ("obs", "actions", "returns", "episode")}
+    merged["records"] = data["records"] + new["records"]
+    return merged
+
+
+def collect_demos(args: Args, keypoints: str, levels: int, start: int = 0, first_episode: int = 0) -> dict:
+    """The script's own successful episodes on episodes start..episodes-1 (:func:`episode_doors`)."""
+    return labelled_episodes(args, keypoints, levels, episode_doors(args, range(start, args.episodes)), f"demos {args.env_id}",
+                             first_episode=first_episode, allow_empty=start > 0)
 
 
 def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: int, data: dict, num_train: int) -> tuple[dict, float]:
@@ -193,9 +206,7 @@ def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: in
 
     new = labelled_episodes(args, keypoints, levels, doors, f"DAgger round {round_index + 1}", actor=actor, keep_failures=True,
                             first_episode=int(data["episode"].max()) + 1)
-    merged = {k: np.concatenate([data[k], new[k]]) for k in ("obs", "actions", "returns", "episode")}
-    merged["records"] = data["records"] + new["records"]
-    return merged, float(np.mean([r["success"] for r in new["records"]]))
+    return merge_episodes(data, new), float(np.mean([r["success"] for r in new["records"]]))
 
 
 def _demo_key(args: Args, keypoints: str, levels: int) -> str:
@@ -210,13 +221,20 @@ def _demo_key(args: Args, keypoints: str, levels: int) -> str:
 def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
     cache = args.out.with_suffix(".demos.npz")
     key = _demo_key(args, keypoints, levels)
+    demos = None
     if cache.exists():
         data = np.load(cache, allow_pickle=False)
+        cached = {k: data[k] for k in ("obs", "actions", "returns", "episode")}
+        cached["records"] = json.loads(str(data["records"]))
         if str(data["key"]) == key:
-            out = {k: data[k] for k in ("obs", "actions", "returns", "episode")}
-            out["records"] = json.loads(str(data["records"]))
-            return out
-    demos = collect_demos(args, keypoints, levels)
+            return cached
+        old, new = json.loads(str(data["key"])), json.loads(key)
+        have, want = old.pop("episodes"), new.pop("episodes")
+        if old == new and have < want:  # every episode is seeded by its own number: collect only the ones after the cached
+            print(f"{cache}: {have} of the {want} scripted episodes cached; collecting the other {want - have}")
+            demos = merge_episodes(cached, collect_demos(args, keypoints, levels, start=have, first_episode=int(cached["episode"].max()) + 1))
+    if demos is None:
+        demos = collect_demos(args, keypoints, levels)
     cache.parent.mkdir(parents=True, exist_ok=True)
     tmp = cache.with_suffix(".tmp.npz")
     np.savez(tmp, key=key, records=json.dumps(demos["records"]), **{k: demos[k] for k in ("obs", "actions", "returns", "episode")})

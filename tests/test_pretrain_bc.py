@@ -118,3 +118,26 @@ def test_dagger_labels_the_clones_own_states(tmp_path, monkeypatch):
     (r1,) = out["dagger"]
     assert r1["labelled_steps"] == len(script_part["actions"]) + len(dagger_part["actions"])
     assert 0.0 <= r1["policy_success"] <= 1.0 and out["demo_steps"] == len(script_part["actions"])
+
+
+def test_a_longer_collection_extends_the_cached_demonstrations(tmp_path, monkeypatch):
+    """--episodes grown: only the new episodes run, and the cache equals a fresh collection."""
+    short = pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=1, holdout=0.5, eval_variations=0,
+                                      out=tmp_path / "grow.zip")
+    pretrain_bc.main(short)
+    asked = []
+    real = pretrain_bc.labelled_episodes
+
+    def spy(args, keypoints, levels, doors, *a, **k):
+        asked.append(list(doors))
+        return real(args, keypoints, levels, doors, *a, **k)
+
+    monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
+    grown = pretrain_bc.main(pretrain_bc.Args(**{**vars(short), "episodes": 4}))
+    assert asked == [[(None, 2), (None, 3)]]
+    fresh = pretrain_bc.main(pretrain_bc.Args(**{**vars(short), "episodes": 4, "out": tmp_path / "fresh.zip"}))
+    assert grown["demos_kept"] == fresh["demos_kept"] and grown["demo_steps"] == fresh["demo_steps"]
+    a, b = (np.load(tmp_path / f"{n}.demos.npz") for n in ("grow", "fresh"))
+    assert str(a["key"]) == str(b["key"]) and str(a["records"]) == str(b["records"])
+    for k in ("obs", "actions", "returns", "episode"):
+        np.testing.assert_array_equal(a[k], b[k])
