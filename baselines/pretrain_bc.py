@@ -215,7 +215,19 @@ def _demo_key(args: Args, keypoints: str, levels: int) -> str:
         key["plan"] = "two_level"
     if args.handle_families:
         key["handle_families"] = list(args.handle_families)
+    group = _default_group(args.env_id)
+    if group != task(args.env_id).default_group:  # with_variation_group.py: only then, so earlier caches stay valid
+        key["group"] = group
     return json.dumps(key)
+
+
+def _default_group(env_id: str) -> str:
+    """The variation group ``gym.make(env_id)`` makes by default in this process (another one under
+    ``with_variation_group.py``)."""
+    import gymnasium as gym
+
+    kwargs = gym.spec(env_id).kwargs
+    return kwargs.get("handle_family") or kwargs.get("variation_group") or task(env_id).default_group
 
 
 def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:

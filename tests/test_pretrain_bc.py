@@ -36,7 +36,7 @@ def test_bad_arguments(tmp_path):
     assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(two, "ground_truth", 2)
 
 
-def test_handle_families_take_turns(tmp_path):
+def test_handle_families_take_turns(tmp_path, monkeypatch):
     args = pretrain_bc.Args.for_task(handle_families=("simple", "config_a", "config_b"), out=tmp_path / "p.zip")
     assert pretrain_bc.episode_doors(args, range(7)) == [("simple", 0), ("config_a", 0), ("config_b", 0), ("simple", 1),
                                                          ("config_a", 1), ("config_b", 1), ("simple", 2)]
@@ -44,6 +44,14 @@ def test_handle_families_take_turns(tmp_path):
     assert pretrain_bc.episode_doors(pretrain_bc.Args.for_task(out=tmp_path / "p.zip"), range(2)) == [(None, 0), (None, 1)]
     plain = pretrain_bc.Args.for_task(out=tmp_path / "p.zip")
     assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(args, "ground_truth", 2)
+    # under with_variation_group.py the cache is another group's: its key says so (the default's has no group)
+    import gymnasium as gym
+
+    default_key = pretrain_bc._demo_key(plain, "ground_truth", 2)
+    monkeypatch.setitem(gym.spec("TAC-DoorOpen-v1").kwargs, "handle_family", "varied")
+    assert json.loads(pretrain_bc._demo_key(plain, "ground_truth", 2)) == {**json.loads(default_key), "group": "varied"}
+    monkeypatch.setitem(gym.spec("TAC-DoorOpen-v1").kwargs, "handle_family", "simple")
+    assert pretrain_bc._demo_key(plain, "ground_truth", 2) == default_key
     with pytest.raises(ValueError, match="--handle-families 'config_c'.*allowed"):
         pretrain_bc.main(pretrain_bc.Args.for_task(handle_families=("simple", "config_c"), out=tmp_path / "p.zip"))
     with pytest.raises(ValueError, match="named twice"):
