@@ -62,7 +62,7 @@ class Args:
     two_level_plan: bool = False
     """door: the plan whose every step fits two priority levels (TwoLevelDoorScript) instead of four in chunks"""
     episodes: int = 40
-    """scripted episodes, one per train variation 0..episodes-1 (only successful ones are kept)"""
+    """scripted episodes, one per train variation 0..episodes-1, past the last wrapping around with new seeds (only successful ones are kept)"""
     handle_families: tuple[str, ...] = ()
     """door: episode i runs on family i mod n at train variation i div n (DAgger too); the clone is evaluated on each family (unset: default family)"""
     priority_levels: int = None  # type: ignore[assignment]  # the task's preset, filled in by __post_init__
@@ -148,24 +148,52 @@ def episode_doors(args: Args, episodes, num_train: int | None = None) -> list[tu
     return [(f, v % num_train if num_train else v) for f, v in items]
 
 
+#: seed stride between passes over the train variations: a scripted episode's seed is
+#: ``seed + variation + PASS_SEED_STRIDE * pass`` (pass 0: the first ``num_train`` episodes per family)
+PASS_SEED_STRIDE = 1000
+
+
+def demo_doors(args: Args, episodes) -> tuple[list, list[int]]:
+    """The doors (:func:`episode_doors`) and seeds of the scripted episodes ``episodes``: past a
+    family's last train variation the episodes wrap around to its first, each new pass with
+    other seeds (the robot's start and a jittered keypoint differ), so that more episodes than
+    train variations are new demonstrations, not copies."""
+    from tac_maniskill.assets.variations import load_variations
+
+    t = task(args.env_id)
+    families = list(args.handle_families) or [None]
+    count = {f: len(load_variations(t.task, "train", f or _default_group(args.env_id))) for f in families}
+    doors, seeds = [], []
+    for i in episodes:
+        f = families[i % len(families)]
+        v, lap = (i // len(families)) % count[f], (i // len(families)) // count[f]
+        doors.append((f, v))
+        seeds.append(args.seed + v + PASS_SEED_STRIDE * lap)
+    return doors, seeds
+
+
 def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str, actor=None, keep_failures: bool = False,
-                      first_episode: int = 0, allow_empty: bool = False) -> dict:
+                      first_episode: int = 0, allow_empty: bool = False, seeds=None) -> dict:
     """Episodes on train ``doors`` (``(handle family or None, variation)``, :func:`episode_doors`)
     with the script labelling every step (executing its own choice, or ``actor``'s: DAgger);
     ``{"obs", "actions", "returns", "episode"}`` of the kept episodes (successful ones unless
     ``keep_failures``), numbered from ``first_episode``, and per-episode ``records`` (with
-    ``allow_empty``, only the records when none was kept; else that is a RuntimeError)."""
+    ``allow_empty``, only the records when none was kept; else that is a RuntimeError). Episode
+    seeds: ``seeds`` (one per door), else ``seed + variation``."""
     script_cls, _ = script_for(_script_args(args))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
+    doors = list(doors)
+    seeds = list(seeds) if seeds is not None else [args.seed + v for _, v in doors]
     obs, actions, returns, episode, records = [], [], [], [], []
-    for family, v in tqdm(list(doors), desc=desc):
+    for (family, v), seed in zip(tqdm(doors, desc=desc), seeds):
         env = make_policy_env(args.env_id, METHOD, split="train", variation=v, keypoints=keypoints, priority_levels=levels,
                               handle_family=family)
         steps: list = []
-        r = run_episode(env.tac, script, seed=args.seed + v, record=steps, actor=actor)
+        r = run_episode(env.tac, script, seed=seed, record=steps, actor=actor)
         env.close()
-        records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]} | ({"handle_family": family} if family else {}))
+        records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]} | ({"handle_family": family} if family else {})
+                       | ({"seed": seed} if seed != args.seed + v else {}))
         if not (r["success"] or keep_failures):
             continue
         obs.append(np.stack([SB3Env._unbatch(o) for o, _, _ in steps]).astype(np.float32))
@@ -189,9 +217,10 @@ def merge_episodes(data: dict, new: dict) -> dict:
 
 
 def collect_demos(args: Args, keypoints: str, levels: int, start: int = 0, first_episode: int = 0) -> dict:
-    """The script's own successful episodes on episodes start..episodes-1 (:func:`episode_doors`)."""
-    return labelled_episodes(args, keypoints, levels, episode_doors(args, range(start, args.episodes)), f"demos {args.env_id}",
-                             first_episode=first_episode, allow_empty=start > 0)
+    """The script's own successful episodes on episodes start..episodes-1 (:func:`demo_doors`)."""
+    doors, seeds = demo_doors(args, range(start, args.episodes))
+    return labelled_episodes(args, keypoints, levels, doors, f"demos {args.env_id}", first_episode=first_episode,
+                             allow_empty=start > 0, seeds=seeds)
 
 
 def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: int, data: dict, num_train: int) -> tuple[dict, float]:

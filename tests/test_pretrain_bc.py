@@ -42,6 +42,10 @@ def test_handle_families_take_turns(tmp_path, monkeypatch):
                                                          ("config_a", 1), ("config_b", 1), ("simple", 2)]
     assert pretrain_bc.episode_doors(args, range(300, 302), num_train=100) == [("simple", 0), ("config_a", 0)]
     assert pretrain_bc.episode_doors(pretrain_bc.Args.for_task(out=tmp_path / "p.zip"), range(2)) == [(None, 0), (None, 1)]
+    # scripted demonstrations past the 100 train doors of each family wrap around with new seeds
+    doors, seeds = pretrain_bc.demo_doors(pretrain_bc.Args(**{**vars(args), "seed": 3}), [0, 299, 300, 304])
+    assert doors == [("simple", 0), ("config_b", 99), ("simple", 0), ("config_a", 1)]
+    assert seeds == [3, 102, 1003, 1004]
     plain = pretrain_bc.Args.for_task(out=tmp_path / "p.zip")
     assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(args, "ground_truth", 2)
     # under with_variation_group.py the cache is another group's: its key says so (the default's has no group)
