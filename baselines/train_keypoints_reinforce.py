@@ -94,6 +94,9 @@ class Args:
     threads: int = 1
     resume: bool = False
     force: bool = False
+    stop_at: Optional[int] = None
+    """end this invocation after this iteration (checkpointed; the run stays unfinished and
+    --resume continues it): how a lane takes several seeds forward side by side"""
 
 
     def __post_init__(self):
@@ -135,6 +138,8 @@ def _validate(args: Args) -> None:
     for name in ("iterations", "eval_every", "checkpoint_every", "eval_variations"):
         if getattr(args, name) < 1:
             raise ValueError(f"{name}={getattr(args, name)} must be >= 1")
+    if args.stop_at is not None and not 1 <= args.stop_at <= args.iterations:
+        raise ValueError(f"stop_at={args.stop_at}: allowed an iteration in [1, iterations={args.iterations}]")
     if args.episodes_per_iteration < 2:
         raise ValueError(f"episodes_per_iteration={args.episodes_per_iteration} must be >= 2")
     if args.baseline not in BASELINES:
@@ -313,6 +318,9 @@ def main(args: Args) -> Path:
         state["history"] = [h for h in state["history"] if h["iteration"] <= start]
         state["evals"] = [e for e in state["evals"] if e["iteration"] <= start]
         print(f"resuming {out} at iteration {start}")
+        if args.stop_at is not None and start >= args.stop_at and start < args.iterations:
+            print(f"{out} is at iteration {start}, past --stop-at {args.stop_at}")
+            return out
     else:
         start = 0
         state = {"config": {k: str(v) if isinstance(v, Path) else v for k, v in dataclasses.asdict(args).items()},
@@ -329,7 +337,8 @@ def main(args: Args) -> Path:
     title = f"{args.env_id} {args.handle_family or ''} seed {args.seed}"
     t_start = time.time() - state["wall_s"]
     pool = make_pool(args)
-    bar = tqdm(range(start, args.iterations), initial=start, total=args.iterations, desc=f"REINFORCE {title}")
+    end = args.iterations if args.stop_at is None else args.stop_at
+    bar = tqdm(range(start, end), initial=start, total=args.iterations, desc=f"REINFORCE {title}")
     try:
         for it in bar:
             entry = train_iteration(args, pool, net, opt, sched, baseline, it)
@@ -343,7 +352,7 @@ def main(args: Args) -> Path:
                 writer.add_scalar("eval/success_rate", res["success_rate"], it + 1)
             state["iteration"] = it + 1
             state["wall_s"] = round(time.time() - t_start, 1)
-            if (it + 1) % args.checkpoint_every == 0 or it + 1 == args.iterations:
+            if (it + 1) % args.checkpoint_every == 0 or it + 1 in (end, args.iterations):
                 save_checkpoint(ckpt, net, opt, sched, baseline, it + 1)
                 write_json(state_path, state)
                 plot_curve(state, out / "curve.png", title)
@@ -351,6 +360,9 @@ def main(args: Args) -> Path:
         pool.close()
     bar.close()
     writer.close()
+    if state["iteration"] < args.iterations:  # --stop-at: checkpointed above, resumed later
+        print(f"stopped: {out} at iteration {state['iteration']} of {args.iterations} (--resume continues it)")
+        return out
     net.eval()
     final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
     plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")

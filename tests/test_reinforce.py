@@ -170,6 +170,23 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     assert (tmp_path / "report" / "curves_TAC-BlockTumble-v1.png").stat().st_size > 1000
 
 
+def test_stop_at_ends_an_invocation_resumably(tmp_path, single_keypoint_policy):
+    kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=tmp_path, episodes_per_iteration=2,
+              eval_every=10, eval_variations=1, threads=1, workers=0, iterations=3, checkpoint_every=5)
+    for bad in (0, 4):
+        with pytest.raises(ValueError, match=f"stop_at={bad}: allowed an iteration in \\[1, iterations=3\\]"):
+            T.main(T.Args(stop_at=bad, **kw))
+    out = T.main(T.Args(stop_at=1, **kw))
+    state = json.loads((out / "state.json").read_text())
+    assert state["iteration"] == 1 and not state["finished"] and not (out / "final.pt").exists()
+    assert torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["iteration"] == 1  # checkpointed at the stop
+    T.main(T.Args(stop_at=1, resume=True, **kw))  # already there: nothing runs
+    assert json.loads((out / "state.json").read_text())["iteration"] == 1
+    T.main(T.Args(stop_at=2, resume=True, **kw))
+    state = json.loads((out / "state.json").read_text())
+    assert [h["iteration"] for h in state["history"]] == [1, 2] and not state["finished"]
+
+
 def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():
     env = gym.make("TAC-BlockTumble-v1", obs_mode="state", split="test", variation=0)
     env.reset(seed=0)
