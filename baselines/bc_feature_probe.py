@@ -122,7 +122,7 @@ def main(args: Args) -> dict:
     n = int(actions.max()) + 1
     for name in args.features:  # every name checked before any fit
         features(name, obs[:2], actions[:2], episode[:2], n)
-    held = heldout_steps(episode, args.seed, args.holdout)
+    held = heldout_steps(episode, args.seed, args.holdout, json.loads(str(d["records"])) if "records" in d.files else None)
     if not held.any():
         raise ValueError(f"{args.demos}: no episode held out at --holdout {args.holdout}; the probe needs some")
     out: dict = {"demos": str(args.demos), "episodes": int(episode.max()) + 1, "steps": int(len(episode)), "heldout_steps": int(held.sum()),

@@ -193,7 +193,8 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
         r = run_episode(env.tac, script, seed=seed, record=steps, actor=actor)
         env.close()
         records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]} | ({"handle_family": family} if family else {})
-                       | ({"seed": seed} if seed != args.seed + v else {}))
+                       | ({"seed": seed} if seed != args.seed + v else {}) | ({"dagger": True} if actor is not None else {})
+                       | ({"kept": True} if keep_failures else {}))
         if not (r["success"] or keep_failures):
             continue
         obs.append(np.stack([SB3Env._unbatch(o) for o, _, _ in steps]).astype(np.float32))
@@ -290,7 +291,7 @@ def fit(model, demos: dict, args: Args, tag: str = "bc") -> dict:
 
     policy = model.policy
     rng = np.random.default_rng(args.seed)
-    is_held = heldout_steps(demos["episode"], args.seed, args.holdout)
+    is_held = heldout_steps(demos["episode"], args.seed, args.holdout, demos["records"])
     obs = torch.as_tensor(demos["obs"])
     act = torch.as_tensor(demos["actions"])
     ret = torch.as_tensor(demos["returns"])

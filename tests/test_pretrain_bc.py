@@ -153,3 +153,23 @@ def test_a_longer_collection_extends_the_cached_demonstrations(tmp_path, monkeyp
     assert str(a["key"]) == str(b["key"]) and str(a["records"]) == str(b["records"])
     for k in ("obs", "actions", "returns", "episode"):
         np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_the_heldout_draw_keeps_every_door_on_one_side():
+    from tac_maniskill.rl.ppo_with_demos import heldout_steps
+
+    episode = np.repeat(np.arange(40), 3)  # 40 kept episodes of 3 steps
+    plain = heldout_steps(episode, 0, 0.3)
+    assert 0 < plain.sum() < len(plain)
+    first_pass = [{"variation": v, "success": True} for v in range(40)]
+    assert np.array_equal(heldout_steps(episode, 0, 0.3, first_pass), plain)  # no door repeats: the episode-number draw
+    failed = [{"variation": 99, "success": False}]  # a failed episode was not kept: it takes no number
+    assert np.array_equal(heldout_steps(episode, 0, 0.3, failed + first_pass), plain)
+    laps = [{"variation": e % 20, "handle_family": "config_a", "success": True} for e in range(40)]  # two passes over 20 doors
+    held = heldout_steps(episode, 0, 0.3, laps).reshape(40, 3)[:, 0]
+    assert np.array_equal(held[:20], held[20:]) and 0 < held.sum() < 40
+    dagger = first_pass[:20] + [{"variation": e, "success": False, "kept": True, "dagger": True} for e in range(20)]
+    held = heldout_steps(episode, 0, 0.3, dagger).reshape(40, 3)[:, 0]
+    assert np.array_equal(held, plain.reshape(40, 3)[:, 0])  # DAgger's episodes drawn on their own, as before
+    with pytest.raises(ValueError, match="39 kept episodes in the records for 40"):
+        heldout_steps(episode, 0, 0.3, first_pass[:39])

@@ -30,14 +30,29 @@ def demo_losses(policy, obs: torch.Tensor, actions: torch.Tensor, returns: torch
     return nll, v_mse
 
 
-def heldout_steps(episode: np.ndarray, seed: int, holdout: float) -> np.ndarray:
-    """Which demonstration steps a clone holds out (bool, per step): episode e is held out when
-    ``default_rng(seed + 1).random(n)[e] < holdout``, so the draw depends on the episode's number
-    only and an episode stays out in every refit (none with a single episode)."""
+def heldout_steps(episode: np.ndarray, seed: int, holdout: float, records: list | None = None) -> np.ndarray:
+    """Which demonstration steps a clone holds out (bool, per step). The draw is per door: the
+    scripted episodes on one train variation (of one handle family) go out together, so that
+    held-out accuracy still measures doors the fit has not seen when the demonstrations take
+    several passes over the train set. Doors are numbered by their first kept episode; door d
+    is held out when ``default_rng(seed + 1).random(n)[d] < holdout``. Without ``records`` (or
+    when no door repeats) door d is episode d: the draw depends on the episode's number only, and
+    an episode stays out in every refit (none with a single episode). ``records``:
+    ``pretrain_bc``'s per-episode records (kept: ``kept``, else ``success``); DAgger's episodes
+    (``dagger``) are drawn on their own."""
     n_ep = int(episode.max()) + 1
     if n_ep <= 1:
         return np.zeros(len(episode), bool)
-    return (np.random.default_rng(seed + 1).random(n_ep) < holdout)[episode]
+    door = np.arange(n_ep)
+    if records is not None:
+        kept = [r for r in records if r.get("kept", r["success"])]
+        if len(kept) != n_ep:
+            raise ValueError(f"{len(kept)} kept episodes in the records for {n_ep} in the demonstrations")
+        index: dict = {}
+        for e, r in enumerate(kept):
+            key = ("dagger", e) if r.get("dagger") else (r.get("handle_family"), r["variation"])
+            door[e] = index.setdefault(key, len(index))
+    return (np.random.default_rng(seed + 1).random(n_ep) < holdout)[door][episode]
 
 
 def load_demonstrations(path: Path, observation_space: gym.Space, action_space: gym.Space) -> tuple[np.ndarray, np.ndarray]:
