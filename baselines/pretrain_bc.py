@@ -21,9 +21,10 @@ Writes the SB3 ``.zip`` (load it with ``PPO.load`` or pass it to ``train_ppo --i
 ``<out>.json``: demonstrations kept, action accuracy on held-out demonstration steps, per
 DAgger round the clone's success while collecting, and the held-out test success of the final
 policy (greedy and sampled; ``--eval-keypoints descriptor`` evaluates it with descriptor
-keypoints). The scripted demonstrations are cached in ``<out>.demos.npz`` (reused when the
-arguments match, extended when only ``--episodes`` grew: every episode is seeded by its number,
-so the cached ones are the first of the longer run; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
+keypoints). The scripted demonstrations are cached in ``<out>.demos.npz``, written every 50
+episodes (reused when the arguments match, extended when only ``--episodes`` grew or the
+collection was killed: every episode is seeded by its number, so the cached ones are the first
+of the longer run; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
 """
 
 from __future__ import annotations
@@ -210,33 +211,20 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
 
 
 def merge_episodes(data: dict, new: dict) -> dict:
-    """``data`` followed by ``new`` (whose episode numbers continue ``data``'s; ``new`` may hold
+    """``data`` followed by ``new`` (whose episode numbers continue ``data``'s; either may hold
     records only, when none of its episodes was kept)."""
-    merged = {k: np.concatenate([data[k], new[k]]) if k in new else data[k] for k in ("obs", "actions", "returns", "episode")}
+    merged = {k: np.concatenate([d[k] for d in (data, new) if k in d]) for k in ("obs", "actions", "returns", "episode")
+              if k in data or k in new}
     merged["records"] = data["records"] + new["records"]
     return merged
 
 
-def collect_demos(args: Args, keypoints: str, levels: int, start: int = 0, first_episode: int = 0) -> dict:
-    """The script's own successful episodes on episodes start..episodes-1 (:func:`demo_doors`)."""
-    doors, seeds = demo_doors(args, range(start, args.episodes))
-    return labelled_episodes(args, keypoints, levels, doors, f"demos {args.env_id}", first_episode=first_episode,
-                             allow_empty=start > 0, seeds=seeds)
-
-
-def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: int, data: dict, num_train: int) -> tuple[dict, float]:
-    """One DAgger round: the policy (sampling, seeded) acts, the script labels; returns the
-    aggregated data and the policy's success rate over the round's episodes."""
-    start = args.episodes + round_index * args.dagger_episodes
-    doors = episode_doors(args, range(start, start + args.dagger_episodes), num_train)
-    torch.manual_seed(args.seed * 1000 + round_index)
-
-    def actor(obs):
-        return model.predict(SB3Env._unbatch(obs), deterministic=False)[0]
-
-    new = labelled_episodes(args, keypoints, levels, doors, f"DAgger round {round_index + 1}", actor=actor, keep_failures=True,
-                            first_episode=int(data["episode"].max()) + 1)
-    return merge_episodes(data, new), float(np.mean([r["success"] for r in new["records"]]))
+def collect_demos(args: Args, keypoints: str, levels: int, start: int = 0, stop: int | None = None, first_episode: int = 0) -> dict:
+    """The script's episodes start..stop-1 (default: to ``--episodes``; :func:`demo_doors`): the
+    kept ones, and the records of all (records only when none was kept)."""
+    doors, seeds = demo_doors(args, range(start, args.episodes if stop is None else stop))
+    return labelled_episodes(args, keypoints, levels, doors, f"demos {args.env_id} {start}-{start + len(doors) - 1}",
+                             first_episode=first_episode, allow_empty=True, seeds=seeds)
 
 
 def _demo_key(args: Args, keypoints: str, levels: int) -> str:
@@ -260,10 +248,19 @@ def _default_group(env_id: str) -> str:
     return kwargs.get("handle_family") or kwargs.get("variation_group") or task(env_id).default_group
 
 
+#: scripted episodes between two writes of the demonstration cache (a killed collection resumes from the last)
+CACHE_CHUNK = 50
+
+
 def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
+    """The scripted demonstrations of ``args``: from ``<out>.demos.npz`` when its key matches;
+    extended when it holds fewer episodes with otherwise the same arguments (every episode is
+    seeded by its own number, so the cached ones are the first of the longer run); else
+    collected. The cache is written every :data:`CACHE_CHUNK` episodes, so a killed collection
+    continues where it stopped."""
     cache = args.out.with_suffix(".demos.npz")
     key = _demo_key(args, keypoints, levels)
-    demos = None
+    demos, have = None, 0
     if cache.exists():
         data = np.load(cache, allow_pickle=False)
         cached = {k: data[k] for k in ("obs", "actions", "returns", "episode")}
@@ -271,16 +268,23 @@ def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
         if str(data["key"]) == key:
             return cached
         old, new = json.loads(str(data["key"])), json.loads(key)
-        have, want = old.pop("episodes"), new.pop("episodes")
-        if old == new and have < want:  # every episode is seeded by its own number: collect only the ones after the cached
-            print(f"{cache}: {have} of the {want} scripted episodes cached; collecting the other {want - have}")
-            demos = merge_episodes(cached, collect_demos(args, keypoints, levels, start=have, first_episode=int(cached["episode"].max()) + 1))
-    if demos is None:
-        demos = collect_demos(args, keypoints, levels)
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    tmp = cache.with_suffix(".tmp.npz")
-    np.savez(tmp, key=key, records=json.dumps(demos["records"]), **{k: demos[k] for k in ("obs", "actions", "returns", "episode")})
-    tmp.replace(cache)
+        cached_episodes, want = old.pop("episodes"), new.pop("episodes")
+        if old == new and cached_episodes < want:
+            print(f"{cache}: {cached_episodes} of the {want} scripted episodes cached; collecting the other {want - cached_episodes}")
+            demos, have = cached, cached_episodes
+    while have < args.episodes:
+        stop = min(args.episodes, have + CACHE_CHUNK)
+        first = int(demos["episode"].max()) + 1 if demos is not None and "episode" in demos else 0
+        more = collect_demos(args, keypoints, levels, start=have, stop=stop, first_episode=first)
+        demos, have = more if demos is None else merge_episodes(demos, more), stop
+        if "obs" in demos:
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            tmp = cache.with_suffix(".tmp.npz")
+            np.savez(tmp, key=json.dumps({**json.loads(key), "episodes": have}), records=json.dumps(demos["records"]),
+                     **{k: demos[k] for k in ("obs", "actions", "returns", "episode")})
+            tmp.replace(cache)
+    if "obs" not in demos:
+        raise RuntimeError(f"no scripted episode succeeded in {args.episodes} episodes on {args.env_id}: nothing to clone")
     return demos
 
 

@@ -147,6 +147,25 @@ def test_a_longer_collection_extends_the_cached_demonstrations(tmp_path, monkeyp
     monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
     grown = pretrain_bc.main(pretrain_bc.Args(**{**vars(short), "episodes": 4}))
     assert asked == [[(None, 2), (None, 3)]]
+    # a collection killed between two cache writes continues from the last one
+    monkeypatch.setattr(pretrain_bc, "CACHE_CHUNK", 1)
+    killed = pretrain_bc.Args(**{**vars(short), "episodes": 4, "out": tmp_path / "killed.zip"})
+    (tmp_path / "killed.demos.npz").write_bytes((tmp_path / "grow.demos.npz").read_bytes())
+    asked.clear()
+
+    def die_on_the_second(args, keypoints, levels, doors, *a, **k):
+        if asked:
+            raise KeyboardInterrupt
+        return spy(args, keypoints, levels, doors, *a, **k)
+
+    monkeypatch.setattr(pretrain_bc, "labelled_episodes", die_on_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        pretrain_bc.load_or_collect(pretrain_bc.Args(**{**vars(killed), "episodes": 6}), "ground_truth", short.priority_levels)
+    assert json.loads(str(np.load(tmp_path / "killed.demos.npz")["key"]))["episodes"] == 5
+    monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
+    asked.clear()
+    pretrain_bc.load_or_collect(pretrain_bc.Args(**{**vars(killed), "episodes": 6}), "ground_truth", short.priority_levels)
+    assert asked == [[(None, 5)]]
     fresh = pretrain_bc.main(pretrain_bc.Args(**{**vars(short), "episodes": 4, "out": tmp_path / "fresh.zip"}))
     assert grown["demos_kept"] == fresh["demos_kept"] and grown["demo_steps"] == fresh["demo_steps"]
     a, b = (np.load(tmp_path / f"{n}.demos.npz") for n in ("grow", "fresh"))
