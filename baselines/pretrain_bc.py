@@ -227,6 +227,21 @@ def collect_demos(args: Args, keypoints: str, levels: int, start: int = 0, stop:
                              first_episode=first_episode, allow_empty=True, seeds=seeds)
 
 
+def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: int, data: dict, num_train: int) -> tuple[dict, float]:
+    """One DAgger round: the policy (sampling, seeded) acts, the script labels; returns the
+    aggregated data and the policy's success rate over the round's episodes."""
+    start = args.episodes + round_index * args.dagger_episodes
+    doors = episode_doors(args, range(start, start + args.dagger_episodes), num_train)
+    torch.manual_seed(args.seed * 1000 + round_index)
+
+    def actor(obs):
+        return model.predict(SB3Env._unbatch(obs), deterministic=False)[0]
+
+    new = labelled_episodes(args, keypoints, levels, doors, f"DAgger round {round_index + 1}", actor=actor, keep_failures=True,
+                            first_episode=int(data["episode"].max()) + 1)
+    return merge_episodes(data, new), float(np.mean([r["success"] for r in new["records"]]))
+
+
 def _demo_key(args: Args, keypoints: str, levels: int) -> str:
     key = {"env_id": args.env_id, "keypoints": keypoints, "levels": levels, "episodes": args.episodes, "seed": args.seed}
     if args.two_level_plan:  # only when set, so caches written before the option stay valid
