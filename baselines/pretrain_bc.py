@@ -162,25 +162,21 @@ def demo_doors(args: Args, episodes) -> tuple[list, list[int]]:
     from tac_maniskill.assets.variations import load_variations
 
     t = task(args.env_id)
-    families = list(args.handle_families) or [None]
-    count = {f: len(load_variations(t.task, "train", f or _default_group(args.env_id))) for f in families}
+    count = {f: len(load_variations(t.task, "train", f or _default_group(args.env_id))) for f in list(args.handle_families) or [None]}
     doors, seeds = [], []
-    for i in episodes:
-        f = families[i % len(families)]
-        v, lap = (i // len(families)) % count[f], (i // len(families)) // count[f]
-        doors.append((f, v))
-        seeds.append(args.seed + v + PASS_SEED_STRIDE * lap)
+    for f, i in episode_doors(args, episodes):  # i: the episode's place in its family, not yet wrapped
+        doors.append((f, i % count[f]))
+        seeds.append(args.seed + i % count[f] + PASS_SEED_STRIDE * (i // count[f]))
     return doors, seeds
 
 
 def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str, actor=None, keep_failures: bool = False,
-                      first_episode: int = 0, allow_empty: bool = False, seeds=None) -> dict:
+                      first_episode: int = 0, seeds=None) -> dict:
     """Episodes on train ``doors`` (``(handle family or None, variation)``, :func:`episode_doors`)
     with the script labelling every step (executing its own choice, or ``actor``'s: DAgger);
     ``{"obs", "actions", "returns", "episode"}`` of the kept episodes (successful ones unless
-    ``keep_failures``), numbered from ``first_episode``, and per-episode ``records`` (with
-    ``allow_empty``, only the records when none was kept; else that is a RuntimeError). Episode
-    seeds: ``seeds`` (one per door), else ``seed + variation``."""
+    ``keep_failures``), numbered from ``first_episode``, and per-episode ``records`` (only the
+    records when none was kept). Episode seeds: ``seeds`` (one per door), else ``seed + variation``."""
     script_cls, _ = script_for(_script_args(args))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
@@ -203,9 +199,7 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
         returns.append(discounted_returns(np.asarray([rw for _, _, rw in steps]), gamma))
         episode.append(np.full(len(steps), first_episode + len(obs) - 1))
     if not obs:
-        if allow_empty:
-            return {"records": records}
-        raise RuntimeError(f"no scripted episode succeeded on train variations {list(doors)}: nothing to clone")
+        return {"records": records}
     return {"obs": np.concatenate(obs), "actions": np.concatenate(actions), "returns": np.concatenate(returns),
             "episode": np.concatenate(episode), "records": records}
 
@@ -224,7 +218,7 @@ def collect_demos(args: Args, keypoints: str, levels: int, start: int = 0, stop:
     kept ones, and the records of all (records only when none was kept)."""
     doors, seeds = demo_doors(args, range(start, args.episodes if stop is None else stop))
     return labelled_episodes(args, keypoints, levels, doors, f"demos {args.env_id} {start}-{start + len(doors) - 1}",
-                             first_episode=first_episode, allow_empty=True, seeds=seeds)
+                             first_episode=first_episode, seeds=seeds)
 
 
 def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: int, data: dict, num_train: int) -> tuple[dict, float]:
