@@ -3,11 +3,14 @@
     python baselines/ship.py policy --run runs/TAC-ButtonPress-v1/tac_keypoints_axes/seed0
     python baselines/ship.py policy --run runs/TAC-BlockTumble-v1/tac_keypoints_axes_top_center_2/seed0 --name single
     python baselines/ship.py keypoint-net --run runs/reinforce/TAC-BlockTumble-v1/seed0 --policy assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single.zip
+    python baselines/ship.py clone --checkpoint runs/bc/TAC-DoorOpen-v1_single_jitter_abc600.zip --name single_jitter_abc
 
 (``--kind policy`` / ``--kind keypoint-net`` before the other flags, the spelling before the
 subcommands, still works.) ``policy``: ``final.zip`` of a finished ``train_ppo.py`` run → ``assets/policies/<env id>_<method>[_<name>].zip``
 plus a ``.json`` beside it (the run's ``final.json`` with its held-out success and the
-command that made it). ``keypoint-net``: ``final.pt`` of a finished REINFORCE run →
+command that made it). ``clone``: a ``pretrain_bc.py`` behaviour clone (``<out>.zip`` and the
+``<out>.json`` it writes beside it) → the same place, its JSON (held-out action accuracy,
+demonstrations kept, arguments) as the sidecar. ``keypoint-net``: ``final.pt`` of a finished REINFORCE run →
 ``assets/reinforce/<env id>[-<family>].pt`` (fp16 weights; ``policy`` rewritten to the shipped
 copy of the frozen policy, which must exist).
 """
@@ -47,10 +50,21 @@ class KeypointNet:
     """the shipped frozen policy it was trained with"""
 
 
-Args = Union[Annotated[Policy, tyro.conf.subcommand("policy")], Annotated[KeypointNet, tyro.conf.subcommand("keypoint-net")]]
+@dataclass
+class Clone:
+    """Ship a pretrain_bc behaviour clone (<out>.zip and its <out>.json) as assets/policies/<env id>_<method>[_<name>].zip."""
+
+    checkpoint: Path
+    """the clone's .zip (pretrain_bc --out)"""
+    name: str = ""
+    """a suffix for the file name (e.g. single_jitter_abc)"""
 
 
-def cli(argv: list[str] | None = None) -> Policy | KeypointNet:
+Args = Union[Annotated[Policy, tyro.conf.subcommand("policy")], Annotated[Clone, tyro.conf.subcommand("clone")],
+             Annotated[KeypointNet, tyro.conf.subcommand("keypoint-net")]]
+
+
+def cli(argv: list[str] | None = None) -> Policy | Clone | KeypointNet:
     """The command line's subcommand; ``--kind K`` (the flag before the subcommands) names it too."""
     argv = list(sys.argv[1:] if argv is None else argv)
     for k, arg in enumerate(argv):
@@ -83,6 +97,21 @@ def ship_policy(run: Path, name: str = "") -> Path:
     return dest
 
 
+def ship_clone(checkpoint: Path, name: str = "") -> Path:
+    meta_path = checkpoint.with_suffix(".json")
+    if checkpoint.suffix != ".zip" or not checkpoint.exists() or not meta_path.exists():
+        raise FileNotFoundError(f"{checkpoint}: need a pretrain_bc clone, its .zip and the .json beside it")
+    meta = json.loads(meta_path.read_text())
+    if "demos_kept" not in meta or "env_id" not in meta or "method" not in meta:
+        raise ValueError(f"{meta_path} is not a pretrain_bc clone's record (no env_id, method and demos_kept)")
+    dest = assets_dir() / "policies" / f"{meta['env_id']}_{meta['method']}{'_' + name if name else ''}.zip"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(checkpoint, dest)
+    meta.update({"from_clone": str(checkpoint), "trained_on": "2-core x86_64 CPU, physx_cpu"})
+    dest.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    return dest
+
+
 def ship_keypoint_net(run: Path, policy: Path) -> Path:
     _finished(run)
     if not policy.exists() or not policy.with_suffix(".json").exists():
@@ -101,8 +130,13 @@ def ship_keypoint_net(run: Path, policy: Path) -> Path:
     return dest
 
 
-def main(args: Policy | KeypointNet) -> Path:
-    dest = ship_policy(args.run, args.name) if isinstance(args, Policy) else ship_keypoint_net(args.run, args.policy)
+def main(args: Policy | Clone | KeypointNet) -> Path:
+    if isinstance(args, Policy):
+        dest = ship_policy(args.run, args.name)
+    elif isinstance(args, Clone):
+        dest = ship_clone(args.checkpoint, args.name)
+    else:
+        dest = ship_keypoint_net(args.run, args.policy)
     print(f"shipped {dest}")
     return dest
 

@@ -86,10 +86,11 @@ def test_ship_subcommands_and_the_kind_flag_before_them(capsys):
     assert ship.cli(["policy", "--run", "r"]) == ship.Policy(run=Path("r"))
     assert ship.cli(["--kind", "policy", "--run", "r", "--name", "single"]) == ship.Policy(run=Path("r"), name="single")
     assert ship.cli(["--run", "r", "--kind=keypoint-net", "--policy", "p.zip"]) == ship.KeypointNet(run=Path("r"), policy=Path("p.zip"))
+    assert ship.cli(["clone", "--checkpoint", "c.zip", "--name", "n"]) == ship.Clone(checkpoint=Path("c.zip"), name="n")
     with pytest.raises(SystemExit):
         ship.cli(["keypoint-net", "--run", "r"])  # its frozen policy is required
     assert "--policy" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         ship.cli(["--kind", "policies", "--run", "r"])
     err = capsys.readouterr().err
-    assert "policies" in err and "policy, keypoint-net" in err
+    assert "policies" in err and "policy, clone, keypoint-net" in err

@@ -11,6 +11,7 @@ import pytest
 
 import pretrain_bc
 import train_ppo
+from tac_maniskill.rl.checkpoints import checkpoint_metadata
 
 
 def test_discounted_returns():
@@ -81,6 +82,21 @@ def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
     # the demonstrations are cached: a second fit does not run the script again
     monkeypatch.setattr(pretrain_bc, "collect_demos", lambda *a: pytest.fail("demonstrations not reused"))
     assert pretrain_bc.main(pretrain_bc.Args(**{**vars(args), "epochs": 1}))["demo_steps"] == out["demo_steps"]
+    # shipped as a policy: the zip and its record, which the policy loaders read as its metadata
+    import ship
+
+    monkeypatch.setattr(ship, "assets_dir", lambda: tmp_path / "assets")
+    shipped = ship.main(ship.Clone(checkpoint=bc, name="clone"))
+    assert shipped == tmp_path / "assets" / "policies" / "TAC-ButtonPress-v1_tac_keypoints_axes_clone.zip"
+    assert shipped.read_bytes() == bc.read_bytes()
+    assert checkpoint_metadata(shipped)["demos_kept"] == out["demos_kept"]
+    assert json.loads(shipped.with_suffix(".json").read_text())["from_clone"] == str(bc)
+    with pytest.raises(FileNotFoundError, match="pretrain_bc clone"):
+        ship.main(ship.Clone(checkpoint=tmp_path / "missing.zip"))
+    (tmp_path / "other.zip").write_bytes(b"x")
+    (tmp_path / "other.json").write_text(json.dumps({"env_id": "TAC-ButtonPress-v1", "method": "ee_space"}))
+    with pytest.raises(ValueError, match="not a pretrain_bc clone"):
+        ship.main(ship.Clone(checkpoint=tmp_path / "other.zip"))
 
     # PPO from the cloned weights: evaluated before training, and the weights are the clone's
     ppo_args = dict(env_id="TAC-ButtonPress-v1", method="tac_keypoints_axes", keypoints="ground_truth", total_steps=120,
