@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The REINFORCE keypoint runs behind results/reinforce/frozen_policies: ψθ learning the one
-# keypoint of a frozen single-keypoint policy, 3 seeds per task, the paper's schedule
+# keypoint of a frozen single-keypoint policy, 3 seeds per case, the paper's schedule
 # (learning rate ×0.3 at iterations 200 and 1000, 1200 iterations), softmax over the object's
-# cells. One lane (episodes in the trainer's own process, so the lane takes one core beside
-# the PPO grid's two; --workers 2 on an otherwise idle machine):
+# cells. One lane per case (episodes in the trainer's own process, so a lane takes one core
+# beside the PPO grid's two; WORKERS=2 on an otherwise idle machine):
 #
-#   bash benchmark/reinforce_keypoints.sh
+#   bash benchmark/reinforce_keypoints.sh block            # the block, its shipped fine-tuned policy
+#   bash benchmark/reinforce_keypoints.sh door_config_a    # new handle families, the three-family
+#   bash benchmark/reinforce_keypoints.sh door_config_b    #   jitter clone, sampled actions
 #
 # Every run is --resume: re-running after an interruption continues the unfinished run from its
 # last iteration and skips finished ones. Then:
@@ -15,13 +17,24 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 WORKERS=${WORKERS:-0}
+case=${1:-block}
 
-# the seeds move forward together, 50 iterations at a time (--stop-at), so that a curve over
-# 3 seeds exists whenever the lane is stopped
-for stop in $(seq 50 50 1200); do
+case $case in
+  block)
+    task=(--env-id TAC-BlockTumble-v1 --policy assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip) ;;
+  door_config_a|door_config_b)
+    task=(--env-id TAC-DoorOpen-v1 --handle-family "${case#door_}" --sampled-actions
+          --policy assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc.zip) ;;
+  *)
+    echo "unknown case $case: allowed block, door_config_a, door_config_b" >&2; exit 2 ;;
+esac
+
+# the seeds move forward together, 50 iterations at a time (--stop-at; the door 10), so that a
+# curve over 3 seeds exists whenever the lane is stopped
+chunk=50; [ "$case" = block ] || chunk=10
+for stop in $(seq "$chunk" "$chunk" 1200); do
   for seed in 0 1 2; do
-    "$PY" baselines/train_keypoints_reinforce.py --env-id TAC-BlockTumble-v1 \
-        --policy assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip \
+    "$PY" baselines/train_keypoints_reinforce.py "${task[@]}" \
         --object-cells --iterations 1200 --stop-at "$stop" --eval-every 25 --workers "$WORKERS" \
         --run-dir runs/reinforce_frozen --seed "$seed" --resume
   done
