@@ -1,0 +1,55 @@
+"""The benchmark/*.sh scripts tie published numbers to commands: every command they would run
+parses with its script's own command line, and the files it names exist."""
+
+from __future__ import annotations
+
+import shlex
+import subprocess
+from pathlib import Path
+
+import pytest
+import tyro
+
+import train_keypoints_reinforce
+import train_ppo
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def commands(script: str, *args: str) -> list[list[str]]:
+    """The command lines ``benchmark/<script>`` would run, printed instead (PY=echo)."""
+    out = subprocess.run(["bash", str(ROOT / "benchmark" / script), *args], env={"PY": "echo", "PATH": "/usr/bin:/bin"},
+                         capture_output=True, text=True, check=True).stdout
+    return [shlex.split(line) for line in out.splitlines() if line.strip()]
+
+
+@pytest.mark.parametrize("lane", ["a", "b"])
+def test_the_ppo_grid_lanes_split_the_grid_and_parse(lane):
+    runs = commands("ppo_from_scratch.sh", lane)
+    assert runs and all(c[0] == "baselines/train_ppo.py" for c in runs)
+    parsed = [train_ppo.cli(c[1:]) for c in runs]
+    assert all(a.resume and a.num_envs == 1 for a in parsed)
+    other = {(a.env_id, a.method, a.seed) for a in map(train_ppo.cli, (c[1:] for c in commands("ppo_from_scratch.sh", "b" if lane == "a" else "a")))}
+    mine = {(a.env_id, a.method, a.seed) for a in parsed}
+    assert not mine & other
+    every = mine | other
+    assert len(every) == 3 * (2 * 5 + 2 * 3)  # 3 tasks; TAC (Manual), Keypoints+Axes 5 seeds, EE-space, Keypoints 3
+
+
+@pytest.mark.parametrize("case", ["block", "door_config_a", "door_config_b"])
+def test_the_reinforce_lanes_parse_and_name_shipped_policies(case):
+    runs = commands("reinforce_keypoints.sh", case)
+    assert runs and all(c[0] == "baselines/train_keypoints_reinforce.py" for c in runs)
+    stops = [int(c[c.index("--stop-at") + 1]) for c in runs]
+    assert stops == sorted(stops) and stops[-1] == 1200  # the seeds move forward together to the end
+    parsed = [tyro.cli(train_keypoints_reinforce.Args, args=c[1:]) for c in runs[:3] + runs[-3:]]  # the rest differ in --stop-at only
+    assert {a.seed for a in parsed} == {0, 1, 2} and all(a.resume and a.object_cells and a.iterations == 1200 for a in parsed)
+    assert all((ROOT / a.policy).is_file() for a in parsed)
+    if case != "block":
+        assert {a.handle_family for a in parsed} == {case.removeprefix("door_")} and all(a.sampled_actions for a in parsed)
+
+
+def test_an_unknown_reinforce_case_is_refused():
+    res = subprocess.run(["bash", str(ROOT / "benchmark" / "reinforce_keypoints.sh"), "door_config_c"], env={"PY": "echo", "PATH": "/usr/bin:/bin"},
+                         capture_output=True, text=True)
+    assert res.returncode == 2 and "door_config_c" in res.stderr and "door_config_a" in res.stderr
