@@ -10,8 +10,9 @@
 #   python baselines/evaluate_random.py --out results/ppo/random
 #   python baselines/report.py --run-dir runs runs/from_bc --out results/ppo
 #
-# Order: TAC (Manual) and TAC (Keypoints+Axes) first (5 seeds each), then EE-space and TAC
-# (Keypoints) (3 seeds); block before door before button within a seed.
+# Order: seed by seed (TAC (Manual) and TAC (Keypoints+Axes) 5 seeds, EE-space and TAC
+# (Keypoints) 3), so that every task and method has a first seed early; within a seed the
+# cheapest task first (button 100k, block 500k, door 1M policy steps).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
@@ -23,7 +24,7 @@ run() {  # env_id method seed
 
 grid() {
   for seed in 0 1 2 3 4; do
-    for env in TAC-BlockTumble-v1 TAC-DoorOpen-v1 TAC-ButtonPress-v1; do
+    for env in TAC-ButtonPress-v1 TAC-BlockTumble-v1 TAC-DoorOpen-v1; do
       for method in tac_manual tac_keypoints_axes ee_space tac_keypoints; do
         case $method in ee_space|tac_keypoints) [ "$seed" -le 2 ] || continue ;; esac
         echo "$env $method $seed"
