@@ -57,7 +57,7 @@ class Args:
     stall_patience: Optional[int] = None
     """the stall rule of the fast setting and of the check (default: the task's preset; the check uses 40 where that is off)"""
     policy: dict[str, Path] = field(default_factory=dict)
-    """per case, another frozen policy, e.g. door_config_a=runs/…/final.zip"""
+    """per case, another frozen policy, as pairs: --policy door_config_a runs/…/final.zip"""
     out: Optional[Path] = None
 
 

@@ -94,3 +94,12 @@ def test_ship_subcommands_and_the_kind_flag_before_them(capsys):
         ship.cli(["--kind", "policies", "--run", "r"])
     err = capsys.readouterr().err
     assert "policies" in err and "policy, clone, keypoint-net" in err
+
+
+def test_bench_reinforce_takes_another_policy_per_case_as_pairs():
+    import bench_reinforce
+
+    args = tyro.cli(bench_reinforce.Args, args=["--cases", "door_config_a", "--policy", "door_config_a", "p.zip"])
+    assert args.policy == {"door_config_a": Path("p.zip")}
+    assert bench_reinforce.trainer_args(args, "door_config_a").policy == Path("p.zip")
+    assert bench_reinforce.trainer_args(args, "block").policy != Path("p.zip")
