@@ -79,6 +79,7 @@ def test_clone_the_button_script_and_start_ppo_from_it(tmp_path, monkeypatch):
     assert abs(out["initial_nll"] - math.log(14)) < 0.3
     assert out["final_nll"] < 0.6 * out["initial_nll"]
     assert json.loads(bc.with_suffix(".json").read_text())["demos_kept"] == out["demos_kept"]
+    assert out["variation_group"] == "default" and out["handle_families"] == []  # the doors it was trained on
     # the demonstrations are cached: a second fit does not run the script again
     monkeypatch.setattr(pretrain_bc, "collect_demos", lambda *a: pytest.fail("demonstrations not reused"))
     assert pretrain_bc.main(pretrain_bc.Args(**{**vars(args), "epochs": 1}))["demo_steps"] == out["demo_steps"]
