@@ -9,8 +9,9 @@
 ``train_keypoints_reinforce.py``, which names its policy); ``--source descriptor``: the dense
 descriptor provider's keypoint of the same name (no learning), the paper's comparison;
 ``--source ground_truth``: the generator's semantic point (the policy's training condition).
-One episode on each of the ``--variations`` held-out test variations; writes JSON with
-``env_id``, ``handle_family``, ``source``, ``success_rate`` and per-variation results.
+``--episodes-per-variation`` episodes (default one) on each of the ``--variations`` held-out test
+variations; writes JSON with ``env_id``, ``handle_family``, ``source``, ``success_rate`` and
+per-episode results (``variation``, ``episode``).
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ class Args:
     policy: Optional[Path] = None
     """the frozen single-keypoint policy; default: the one the ψθ checkpoint was trained with"""
     variations: int = 15
+    episodes_per_variation: int = 1
+    """episodes per held-out variation; episode k of variation v has seed seed + 1000 k + v"""
     sampled_actions: Optional[bool] = None
     """the frozen policy samples its actions (seeded per episode); default: as the ψθ checkpoint
     was trained (learned), else greedy"""
@@ -63,6 +66,9 @@ class SelectKeypoint:
 
 
 def main(args: Args) -> dict:
+    for name in ("variations", "episodes_per_variation"):
+        if getattr(args, name) < 1:
+            raise ValueError(f"{name}={getattr(args, name)}: must be >= 1")
     if args.source == "learned":
         if args.keypoint_net is None or not args.keypoint_net.exists():
             raise FileNotFoundError(f"--source learned needs --keypoint-net (a ψθ checkpoint); got {args.keypoint_net}")
@@ -89,21 +95,24 @@ def main(args: Args) -> dict:
         net.load_state_dict(ck["net"])
         net.eval()
     results = []
-    for v in tqdm(range(args.variations), desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
+    runs = [(v, k) for v in range(args.variations) for k in range(args.episodes_per_variation)]
+    for v, k in tqdm(runs, desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
+        seed = args.seed + 1000 * k
         if args.source == "learned":
-            res = T.evaluate_greedy(targs, net, policy, [v], seed=args.seed)["results"][0]
+            res = T.evaluate_greedy(targs, net, policy, [v], seed=seed)["results"][0]
         else:
             provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
             env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
                                     handle_family=args.handle_family)
-            r = T.policy_episode(env, policy, args.seed + v, sampled)
+            r = T.policy_episode(env, policy, seed + v, sampled)
             env.close()
             res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
-        results.append(res)
+        results.append({**res, "episode": k})
     out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name, "sampled_actions": sampled,
            "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
            "success_rate": float(np.mean([r["success"] for r in results])), "results": results}
-    print(f"{args.env_id} {args.handle_family or ''} {args.source}: success {out['success_rate']:.3f} over {len(results)} held-out variations")
+    print(f"{args.env_id} {args.handle_family or ''} {args.source}: success {out['success_rate']:.3f} over {len(results)} episodes "
+          f"({args.episodes_per_variation} per held-out variation)")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1) + "\n")

@@ -163,6 +163,13 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     gt = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                          policy=single_keypoint_policy, variations=1))
     assert gt["source"] == "ground_truth" and len(gt["results"]) == 1
+    gt2 = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
+                                                          policy=single_keypoint_policy, variations=1, episodes_per_variation=2))
+    assert [(r["variation"], r["episode"]) for r in gt2["results"]] == [(0, 0), (0, 1)]
+    assert gt2["results"][0] == {**gt["results"][0], "episode": 0}  # the first episode is the one-episode evaluation's
+    with pytest.raises(ValueError, match="episodes_per_variation=0"):
+        evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
+                                                        policy=single_keypoint_policy, episodes_per_variation=0))
     summary = report_reinforce.main(report_reinforce.Args(run_dir=tmp_path, out=tmp_path / "report"))
     s = summary["TAC-BlockTumble-v1"]
     assert s["seeds"] == 1 and s["final_eval"]["per_seed"][0]["finished"]
