@@ -367,7 +367,8 @@ def main(args: Args) -> dict:
     model.save(args.out)
     env.close()
     out = {"env_id": args.env_id, "method": METHOD, "seed": args.seed, "keypoints": keypoints, "priority_levels": levels,
-           "variation_group": _default_group(args.env_id), "handle_families": list(args.handle_families), "demos_kept": n_demos, "demos_tried": n_tried, "demo_steps": demo_steps, **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
+           "variation_group": _default_group(args.env_id), "handle_families": list(args.handle_families),
+           "demos_kept": n_demos, "demos_tried": n_tried, "demo_steps": demo_steps, **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
            "wall_s": round(time.time() - t0, 1), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}}
     if args.eval_variations > 0:
         out["eval_keypoints"] = args.eval_keypoints or keypoints

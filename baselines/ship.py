@@ -84,17 +84,25 @@ def _finished(run: Path) -> dict:
     return json.loads(state_path.read_text())
 
 
+TRAINED_ON = "2-core x86_64 CPU, physx_cpu"
+
+
+def _ship_policy_zip(src: Path, meta: dict, name: str) -> Path:
+    """Copy ``src`` to assets/policies/<env id>_<method>[_<name>].zip with ``meta`` as its .json sidecar."""
+    dest = assets_dir() / "policies" / f"{meta['env_id']}_{meta['method']}{'_' + name if name else ''}.zip"
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(src, dest)
+    dest.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
+    return dest
+
+
 def ship_policy(run: Path, name: str = "") -> Path:
     state = _finished(run)
     meta = json.loads((run / "final.json").read_text())
-    dest = assets_dir() / "policies" / f"{meta['env_id']}_{meta['method']}{'_' + name if name else ''}.zip"
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copy(run / "final.zip", dest)
     meta.update({"held_out_success": state["evals"][-1]["success_rate"],
                  "held_out_success_sampled": state["evals"][-1].get("success_rate_sampled"), "from_run": str(run),
-                 "trained_on": "2-core x86_64 CPU, physx_cpu", "config": state.get("config")})
-    dest.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
-    return dest
+                 "trained_on": TRAINED_ON, "config": state.get("config")})
+    return _ship_policy_zip(run / "final.zip", meta, name)
 
 
 def ship_clone(checkpoint: Path, name: str = "") -> Path:
@@ -104,12 +112,7 @@ def ship_clone(checkpoint: Path, name: str = "") -> Path:
     meta = json.loads(meta_path.read_text())
     if "demos_kept" not in meta or "env_id" not in meta or "method" not in meta:
         raise ValueError(f"{meta_path} is not a pretrain_bc clone's record (no env_id, method and demos_kept)")
-    dest = assets_dir() / "policies" / f"{meta['env_id']}_{meta['method']}{'_' + name if name else ''}.zip"
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    shutil.copy(checkpoint, dest)
-    meta.update({"from_clone": str(checkpoint), "trained_on": "2-core x86_64 CPU, physx_cpu"})
-    dest.with_suffix(".json").write_text(json.dumps(meta, indent=2) + "\n")
-    return dest
+    return _ship_policy_zip(checkpoint, {**meta, "from_clone": str(checkpoint), "trained_on": TRAINED_ON}, name)
 
 
 def ship_keypoint_net(run: Path, policy: Path) -> Path:
