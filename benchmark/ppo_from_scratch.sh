@@ -11,7 +11,8 @@
 #   python baselines/report.py --run-dir runs runs/from_bc --out results/ppo
 #
 # Order: seed by seed (TAC (Manual) and TAC (Keypoints+Axes) 5 seeds, EE-space and TAC
-# (Keypoints) 3), so that every task and method has a first seed early; within a seed the
+# (Keypoints) 3), so that every task and method has a first seed early; within a seed the two
+# TAC methods the paper's claim rests on first, then EE-space and TAC (Keypoints), each group
 # cheapest task first (button 100k, block 500k, door 1M policy steps).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -24,10 +25,12 @@ run() {  # env_id method seed
 
 grid() {
   for seed in 0 1 2 3 4; do
-    for env in TAC-ButtonPress-v1 TAC-BlockTumble-v1 TAC-DoorOpen-v1; do
-      for method in tac_manual tac_keypoints_axes ee_space tac_keypoints; do
-        case $method in ee_space|tac_keypoints) [ "$seed" -le 2 ] || continue ;; esac
-        echo "$env $method $seed"
+    for methods in "tac_manual tac_keypoints_axes" "ee_space tac_keypoints"; do
+      for env in TAC-ButtonPress-v1 TAC-BlockTumble-v1 TAC-DoorOpen-v1; do
+        for method in $methods; do
+          case $method in ee_space|tac_keypoints) [ "$seed" -le 2 ] || continue ;; esac
+          echo "$env $method $seed"
+        done
       done
     done
   done
