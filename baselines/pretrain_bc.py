@@ -62,6 +62,8 @@ class Args:
     """the script's single-keypoint plan (door: handle_top only, ground_truth:handle_top)"""
     two_level_plan: bool = False
     """door: the plan whose every step fits two priority levels (TwoLevelDoorScript) instead of four in chunks"""
+    robust_plan: bool = False
+    """door, with --single-keypoint: the plan that takes the lever wherever the hand stops on it and grasps again (RobustSingleKeypointDoorScript)"""
     episodes: int = 40
     """scripted episodes, one per train variation 0..episodes-1, past the last wrapping around with new seeds (only successful ones are kept)"""
     handle_families: tuple[str, ...] = ()
@@ -127,7 +129,8 @@ def _check(args: Args) -> None:
 
 
 def _script_args(args: Args) -> ScriptConfig:
-    return ScriptConfig(env_id=args.env_id, single_keypoint=args.single_keypoint, two_level_plan=args.two_level_plan)
+    return ScriptConfig(env_id=args.env_id, single_keypoint=args.single_keypoint, two_level_plan=args.two_level_plan,
+                        robust_plan=args.robust_plan)
 
 
 def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
@@ -240,6 +243,8 @@ def _demo_key(args: Args, keypoints: str, levels: int) -> str:
     key = {"env_id": args.env_id, "keypoints": keypoints, "levels": levels, "episodes": args.episodes, "seed": args.seed}
     if args.two_level_plan:  # only when set, so caches written before the option stay valid
         key["plan"] = "two_level"
+    if args.robust_plan:
+        key["plan"] = "robust_single_keypoint"
     if args.handle_families:
         key["handle_families"] = list(args.handle_families)
     group = _default_group(args.env_id)

@@ -35,6 +35,11 @@ def test_bad_arguments(tmp_path):
     # demonstrations of the two plans are cached apart
     plain, two = pretrain_bc.Args.for_task(out=tmp_path / "p.zip"), pretrain_bc.Args.for_task(two_level_plan=True, out=tmp_path / "p.zip")
     assert pretrain_bc._demo_key(plain, "ground_truth", 2) != pretrain_bc._demo_key(two, "ground_truth", 2)
+    with pytest.raises(ValueError, match="--robust-plan: the door's single-keypoint plan only"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(robust_plan=True, out=tmp_path / "p.zip"))
+    single = pretrain_bc.Args.for_task(single_keypoint=True, out=tmp_path / "p.zip")
+    robust = pretrain_bc.Args.for_task(single_keypoint=True, robust_plan=True, out=tmp_path / "p.zip")
+    assert pretrain_bc._demo_key(single, "jittered:handle_top", 2) != pretrain_bc._demo_key(robust, "jittered:handle_top", 2)
 
 
 def test_handle_families_take_turns(tmp_path, monkeypatch):

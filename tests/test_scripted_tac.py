@@ -13,7 +13,9 @@ import pytest
 
 from scripted_tac import Args, main
 
-from tac_maniskill.scripted import SingleKeypointDoorScript, TwoLevelDoorScript, chunk_plan
+import torch
+
+from tac_maniskill.scripted import DoorScript, RobustSingleKeypointDoorScript, SingleKeypointDoorScript, TwoLevelDoorScript, chunk_plan
 
 CASES = {
     "TAC-ButtonPress-v1": [0, 1],
@@ -160,3 +162,38 @@ def test_variation_group_of_button_and_block(tmp_path):
 def test_bad_max_levels(tmp_path):
     with pytest.raises(ValueError, match="--max-levels 0"):
         main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "r.json", max_levels=0))
+
+
+def _reaching(cls, steps: int, moved: float):
+    """A door script ``steps`` policy steps into reaching whose TCP moved ``moved`` m over the last two."""
+    script = cls()
+    script.reset()
+    script.phase, script.in_phase = "reach", steps
+    script.tcp_history = [torch.zeros(3), torch.zeros(3), torch.tensor([moved, 0.0, 0.0])]
+    return script
+
+
+def test_robust_single_keypoint_reach_ends_where_the_hand_stops_on_the_lever():
+    """TCP minus keypoint in object axes (x: normal to the door, y: along the lever, z: up).
+    Seen on config_a: a finger touching the paddle pushes the hand 2.6 cm along the lever and
+    holds it there (the earlier reach never ends), or the reach ends 9 mm short of the point's
+    plane with the fingers in front of the paddle (the turn then pushes the lever off them)."""
+    along = torch.tensor([0.001, 0.026, -0.002])
+    short = torch.tensor([-0.009, 0.001, 0.001])
+    assert _reaching(RobustSingleKeypointDoorScript, 20, 0.0)._reached(None, along)
+    assert not _reaching(RobustSingleKeypointDoorScript, 20, 0.01)._reached(None, along)  # still moving: keep reaching
+    assert not _reaching(RobustSingleKeypointDoorScript, 5, 0.0)._reached(None, along)  # too early to call it stopped
+    assert not _reaching(RobustSingleKeypointDoorScript, 20, 0.0)._reached(None, torch.tensor([0.001, 0.026, -0.015]))  # below the lever
+    assert not _reaching(RobustSingleKeypointDoorScript, 20, 0.0)._reached(None, torch.tensor([0.001, 0.045, 0.0]))  # past 4 cm along it
+    assert not _reaching(RobustSingleKeypointDoorScript, 20, 0.01)._reached(None, short)
+    assert _reaching(RobustSingleKeypointDoorScript, 20, 0.01)._reached(None, torch.tensor([-0.003, 0.01, 0.005]))
+    assert _reaching(RobustSingleKeypointDoorScript, 1, 0.01)._reached(None, torch.tensor([0.003, 0.002, 0.003]))  # at the point
+    # the earlier plans keep their reach: 9 mm short counts as there, 2.6 cm along does not
+    for cls in (SingleKeypointDoorScript, DoorScript):
+        assert _reaching(cls, 20, 0.01)._reached(None, short) and not _reaching(cls, 20, 0.0)._reached(None, along)
+    assert RobustSingleKeypointDoorScript.ROBUST_REACH and not RobustSingleKeypointDoorScript.DUCK_UNDER
+
+
+def test_robust_single_keypoint_plan_needs_the_single_keypoint_plan(tmp_path):
+    with pytest.raises(ValueError, match="--robust-plan: the door's single-keypoint plan only; add --single-keypoint"):
+        main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "b.json", robust_plan=True))
