@@ -239,6 +239,16 @@ def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: in
     return merge_episodes(data, new), float(np.mean([r["success"] for r in new["records"]]))
 
 
+def plan_success_per_family(records: list[dict], default: str) -> dict[str, float]:
+    """The scripted plan's success rate over the first-attempt episodes of each handle family
+    (DAgger episodes left out; episodes without a family count as ``default``, the env's own group)."""
+    tried: dict[str, list[bool]] = {}
+    for r in records:
+        if not r.get("dagger"):
+            tried.setdefault(r.get("handle_family", default), []).append(bool(r["success"]))
+    return {f: round(float(np.mean(s)), 4) for f, s in tried.items()}
+
+
 def _demo_key(args: Args, keypoints: str, levels: int) -> str:
     key = {"env_id": args.env_id, "keypoints": keypoints, "levels": levels, "episodes": args.episodes, "seed": args.seed}
     if args.two_level_plan:  # only when set, so caches written before the option stay valid
@@ -373,7 +383,8 @@ def main(args: Args) -> dict:
     env.close()
     out = {"env_id": args.env_id, "method": METHOD, "seed": args.seed, "keypoints": keypoints, "priority_levels": levels,
            "variation_group": _default_group(args.env_id), "handle_families": list(args.handle_families),
-           "demos_kept": n_demos, "demos_tried": n_tried, "demo_steps": demo_steps, **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
+           "demos_kept": n_demos, "demos_tried": n_tried, "plan_success_per_family": plan_success_per_family(demos["records"], _default_group(args.env_id)),
+           "demo_steps": demo_steps, **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
            "wall_s": round(time.time() - t0, 1), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}}
     if args.eval_variations > 0:
         out["eval_keypoints"] = args.eval_keypoints or keypoints

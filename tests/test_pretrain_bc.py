@@ -214,3 +214,9 @@ def test_the_heldout_draw_keeps_every_door_on_one_side():
     assert np.array_equal(held, plain.reshape(40, 3)[:, 0])  # DAgger's episodes drawn on their own, as before
     with pytest.raises(ValueError, match="39 kept episodes in the records for 40"):
         heldout_steps(episode, 0, 0.3, first_pass[:39])
+
+
+def test_plan_success_per_family_counts_first_attempts_only():
+    records = [{"variation": 0, "success": True, "handle_family": "config_a"}, {"variation": 1, "success": False, "handle_family": "config_a"},
+               {"variation": 0, "success": True}, {"variation": 2, "success": False, "handle_family": "config_a", "dagger": True}]
+    assert pretrain_bc.plan_success_per_family(records, "simple") == {"config_a": 0.5, "simple": 1.0}
