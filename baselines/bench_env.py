@@ -3,7 +3,10 @@
 State observations, ``pd_ee_delta_pose``, small random actions, CPU sim (one env each). The
 envs are stepped in interleaved rounds so that machine noise hits all of them alike; the
 reported rate is the median over rounds of control steps per second (resets excluded; reset
-time is reported separately). ``ratio`` = task rate / PushCube-v1 rate.
+time is reported separately). ``ratio`` = task rate / PushCube-v1 rate. Each task is also
+stepped, in the same rounds, with ManiSkill's own arm controller instead of the one the tasks
+switch to (:mod:`tac_maniskill.envs.ee_pose_cache`, the same simulation bit for bit):
+``maniskill_controller_steps_per_s`` gives that rate and ``cache_speedup`` the task's rate over it.
 
     python baselines/bench_env.py --out results/bench_env.json
 """
@@ -26,6 +29,15 @@ from tqdm import tqdm
 import tac_maniskill  # noqa: F401
 from tac_maniskill.tasks import ENV_IDS as TASK_IDS
 REFERENCE_ID = "PushCube-v1"
+UNCACHED = ":maniskill_controller"  # suffix of the task envs stepped with ManiSkill's own arm controller
+
+
+def _maniskill_arm(env) -> None:
+    """Put ManiSkill's ``PDEEPoseController`` back on the env's arm (after every reset: a reset
+    that rebuilds the scene builds a new agent, which the task switches again)."""
+    from mani_skill.agents.controllers.pd_ee_pose import PDEEPoseController
+
+    env.unwrapped.agent.controller.controllers["arm"].__class__ = PDEEPoseController
 
 
 @dataclass
@@ -39,19 +51,24 @@ class Args:
 def main(args: Args) -> dict:
     if args.rounds < 1 or args.steps_per_round < 1:
         raise ValueError(f"rounds={args.rounds} and steps_per_round={args.steps_per_round} must be >= 1")
-    ids = (REFERENCE_ID, *TASK_IDS)
-    envs = {i: gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in ids}
+    envs = {i: gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in (REFERENCE_ID, *TASK_IDS)}
+    envs |= {f"{i}{UNCACHED}": gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in TASK_IDS}
+    ids = tuple(envs)
     rng = np.random.default_rng(args.seed)
     rates: dict[str, list[float]] = {i: [] for i in ids}
     resets: dict[str, list[float]] = {i: [] for i in ids}
     for env_id, env in envs.items():
         env.reset(seed=args.seed)
+        if env_id.endswith(UNCACHED):
+            _maniskill_arm(env)
         env.step(torch.zeros(7))  # warm-up
     for _ in tqdm(range(args.rounds), desc="rounds"):
         for env_id, env in envs.items():
             t0 = time.perf_counter()
             env.reset()
             resets[env_id].append(time.perf_counter() - t0)
+            if env_id.endswith(UNCACHED):
+                _maniskill_arm(env)
             actions = torch.as_tensor(rng.uniform(-0.3, 0.3, size=(args.steps_per_round, 7)), dtype=torch.float32)
             t0 = time.perf_counter()
             for a in actions:
@@ -61,16 +78,20 @@ def main(args: Args) -> dict:
         env.close()
     ref = statistics.median(rates[REFERENCE_ID])
     result = {}
-    for env_id in ids:
+    for env_id in (REFERENCE_ID, *TASK_IDS):
         rate = statistics.median(rates[env_id])
         result[env_id] = {
             "steps_per_s": round(rate, 1),
             "ratio": round(rate / ref, 3),
             "reset_s": round(statistics.median(resets[env_id]), 4),
         }
-    print(f"{'env id':24s} {'steps/s':>9s} {'ratio':>7s} {'reset s':>8s}")
+        if env_id in TASK_IDS:
+            plain = statistics.median(rates[f"{env_id}{UNCACHED}"])
+            result[env_id] |= {"maniskill_controller_steps_per_s": round(plain, 1), "cache_speedup": round(rate / plain, 3)}
+    print(f"{'env id':24s} {'steps/s':>9s} {'ratio':>7s} {'reset s':>8s} {'ManiSkill arm':>14s} {'speedup':>8s}")
     for env_id, r in result.items():
-        print(f"{env_id:24s} {r['steps_per_s']:9.1f} {r['ratio']:7.3f} {r['reset_s']:8.4f}")
+        extra = f" {r['maniskill_controller_steps_per_s']:14.1f} {r['cache_speedup']:8.3f}" if "cache_speedup" in r else ""
+        print(f"{env_id:24s} {r['steps_per_s']:9.1f} {r['ratio']:7.3f} {r['reset_s']:8.4f}{extra}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     return result

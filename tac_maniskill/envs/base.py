@@ -35,6 +35,7 @@ from mani_skill.utils.structs import Pose
 from tac_maniskill import assets
 from tac_maniskill.assets.shapes import ObjectGeometry
 from tac_maniskill.assets.variations import SPLITS, load_variations
+from tac_maniskill.envs.ee_pose_cache import cache_ee_pose_at_base
 
 #: The module gymnasium imports for an id ``"tac_maniskill:<id>"`` (``gym.make`` then finds the task).
 ID_PREFIX = "tac_maniskill:"
@@ -124,6 +125,7 @@ class TACBaseEnv(BaseEnv):
     # ------------------------------------------------------------------ loading
     def _load_agent(self, options: dict):
         super()._load_agent(options, ROBOT_BASE_POSE)
+        cache_ee_pose_at_base(self.agent)  # the same simulation, ~half the arm controller's CPU time
 
     def _load_scene(self, options: dict):
         self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
