@@ -80,6 +80,8 @@ def main(args: Args) -> dict:
     summary = {}
     for name, seeds in runs.items():
         plot(name, seeds, args.out / f"curves_{name}.png", args.smooth)
+        for stale in set((args.out / "runs" / name).glob("seed*.json")) - {args.out / "runs" / name / f"seed{k}.json" for k in seeds}:
+            stale.unlink()  # a seed whose run is no longer under --run-dir
         finals = {}
         for k, s in seeds.items():
             dest = args.out / "runs" / name / f"seed{k}.json"

@@ -170,7 +170,11 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     with pytest.raises(ValueError, match="episodes_per_variation=0"):
         evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                         policy=single_keypoint_policy, episodes_per_variation=0))
+    stale = tmp_path / "report" / "runs" / "TAC-BlockTumble-v1" / "seed7.json"  # from a run since moved away
+    stale.parent.mkdir(parents=True)
+    stale.write_text("{}")
     summary = report_reinforce.main(report_reinforce.Args(run_dir=tmp_path, out=tmp_path / "report"))
+    assert not stale.exists() and (stale.parent / "seed0.json").exists()
     s = summary["TAC-BlockTumble-v1"]
     assert s["seeds"] == 1 and s["final_eval"]["per_seed"][0]["finished"]
     assert s["final_eval"]["mean"] == final["eval"]["success_rate"]
