@@ -407,8 +407,10 @@ class RobustSingleKeypointDoorScript(SingleKeypointDoorScript):
     - contact while reaching never backs off and ducks (:attr:`DoorScript.DUCK_UNDER`): a
       paddle has no drop to duck under, and the fingers touch it on the way to every grasp.
 
-    The scripted plan with the jittered point on the first 24 config_a / 16 simple / 16
-    config_b train doors: 20 / 16 / 13 opened, against 16 / 15 / 11 for the earlier plan."""
+    With the jittered point, over 600 three-family train episodes (``pretrain_bc
+    --single-keypoint --robust-plan``, ``plan_success_per_family``), it opens simple 0.990 /
+    config_a 0.735 / config_b 0.715 of its doors, against 0.885 / 0.500 / 0.510 for the earlier
+    plan (``docs/experiments.md``)."""
 
     ROBUST_REACH = True
     DUCK_UNDER = False
@@ -421,9 +423,7 @@ class RobustSingleKeypointDoorScript(SingleKeypointDoorScript):
             return True
         if self.in_phase < 8:
             return False
-        h = self.tcp_history
-        stopped = len(h) == 3 and float((h[-1] - h[0]).norm()) < self.STALL_MOVE
-        if stopped and abs(r[0]) < self.ACROSS and abs(r[2]) < self.ACROSS and r.norm() < self.ON_LEVER:
+        if self._stalled() and abs(r[0]) < self.ACROSS and abs(r[2]) < self.ACROSS and r.norm() < self.ON_LEVER:
             return True
         return bool(r.norm() < 0.015 and abs(r[0]) < self.AT_POINT_PLANE)
 
