@@ -27,6 +27,7 @@ import tyro
 from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401
+from tac_maniskill.envs.ee_pose_cache import uncache_ee_pose_at_base
 from tac_maniskill.tasks import ENV_IDS as TASK_IDS
 REFERENCE_ID = "PushCube-v1"
 UNCACHED = ":maniskill_controller"  # suffix of the task envs stepped with ManiSkill's own arm controller
@@ -35,9 +36,7 @@ UNCACHED = ":maniskill_controller"  # suffix of the task envs stepped with ManiS
 def _maniskill_arm(env) -> None:
     """Put ManiSkill's ``PDEEPoseController`` back on the env's arm (after every reset: a reset
     that rebuilds the scene builds a new agent, which the task switches again)."""
-    from mani_skill.agents.controllers.pd_ee_pose import PDEEPoseController
-
-    env.unwrapped.agent.controller.controllers["arm"].__class__ = PDEEPoseController
+    uncache_ee_pose_at_base(env.unwrapped.agent)
 
 
 @dataclass

@@ -7,7 +7,7 @@ import torch
 from mani_skill.agents.controllers.pd_ee_pose import PDEEPoseController
 
 import tac_maniskill  # noqa: F401
-from tac_maniskill.envs.ee_pose_cache import CachedEEPoseController
+from tac_maniskill.envs.ee_pose_cache import CachedEEPoseController, uncache_ee_pose_at_base
 
 
 def _arm(env):
@@ -21,7 +21,7 @@ def test_cached_controller_steps_bit_for_bit_like_maniskills(env_id):
     cached.reset(seed=3)
     plain.reset(seed=3)
     assert type(_arm(cached)) is CachedEEPoseController
-    _arm(plain).__class__ = PDEEPoseController  # ManiSkill's own, as it ships
+    assert uncache_ee_pose_at_base(plain.unwrapped.agent) and type(_arm(plain)) is PDEEPoseController  # ManiSkill's own, as it ships
     rng = np.random.default_rng(0)
     for step in range(80):
         a = rng.uniform(-1, 1, 7).astype(np.float32)

@@ -21,7 +21,7 @@ import torch
 from mani_skill.agents.controllers.pd_ee_pose import PDEEPoseController
 from mani_skill.utils.structs import Pose
 
-__all__ = ["CachedEEPoseController", "cache_ee_pose_at_base"]
+__all__ = ["CachedEEPoseController", "cache_ee_pose_at_base", "uncache_ee_pose_at_base"]
 
 
 class CachedEEPoseController(PDEEPoseController):
@@ -53,11 +53,21 @@ def cache_ee_pose_at_base(agent) -> bool:
     GPU path is left as ManiSkill wrote it."""
     if agent.scene.gpu_sim_enabled:
         return False
+    return _switch(agent, PDEEPoseController, CachedEEPoseController)
+
+
+def uncache_ee_pose_at_base(agent) -> bool:
+    """Put ManiSkill's own ``PDEEPoseController`` back on ``agent``'s arm (benchmarks and tests
+    compare the two); True if any controller was switched back."""
+    return _switch(agent, CachedEEPoseController, PDEEPoseController)
+
+
+def _switch(agent, old: type, new: type) -> bool:
     controller = agent.controller
     parts = controller.controllers.values() if hasattr(controller, "controllers") else [controller]
     switched = False
     for part in parts:
-        if type(part) is PDEEPoseController:
-            part.__class__ = CachedEEPoseController
+        if type(part) is old:
+            part.__class__ = new
             switched = True
     return switched
