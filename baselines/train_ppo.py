@@ -459,6 +459,10 @@ def _train(args: Args) -> Path:
     total = _validate(args)
     out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path = out / "state.json"
+    if args.resume and state_path.exists() and read_run_state(out).get("finished"):
+        # also a finished run restored without its policy (run_archive.py restore's marker)
+        print(f"{out} is already finished ({read_run_state(out)['timesteps']} steps)")
+        return out
 
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 

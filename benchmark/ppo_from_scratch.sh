@@ -19,6 +19,10 @@ cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 lane=${1:?usage: ppo_from_scratch.sh a|b}
 
+# a fresh clone has no runs/: put back the unfinished runs' committed resume points (and mark
+# the finished ones) first; before stopping, `run_archive.py save` and commit results/unfinished
+"$PY" baselines/run_archive.py restore
+
 run() {  # env_id method seed
   "$PY" baselines/train_ppo.py --env-id "$1" --method "$2" --seed "$3" --num-envs 1 --checkpoint-every 10000 --resume
 }

@@ -19,6 +19,10 @@ PY=${PY:-.venv/bin/python}
 WORKERS=${WORKERS:-0}
 case=${1:-block}
 
+# a fresh clone has no runs/: put back the unfinished runs' committed resume points (and mark
+# the finished ones) first; before stopping, `run_archive.py save` and commit results/unfinished
+"$PY" baselines/run_archive.py restore
+
 case $case in
   block)
     task=(--env-id TAC-BlockTumble-v1 --policy assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip) ;;

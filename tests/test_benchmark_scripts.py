@@ -20,7 +20,9 @@ def commands(script: str, *args: str) -> list[list[str]]:
     """The command lines ``benchmark/<script>`` would run, printed instead (PY=echo)."""
     out = subprocess.run(["bash", str(ROOT / "benchmark" / script), *args], env={"PY": "echo", "PATH": "/usr/bin:/bin"},
                          capture_output=True, text=True, check=True).stdout
-    return [shlex.split(line) for line in out.splitlines() if line.strip()]
+    lines = [shlex.split(line) for line in out.splitlines() if line.strip()]
+    assert lines[0] == ["baselines/run_archive.py", "restore"]  # a fresh clone resumes the committed runs first
+    return lines[1:]
 
 
 @pytest.mark.parametrize("lane", ["a", "b"])

@@ -1,0 +1,59 @@
+"""run_archive.py: an unfinished train_ppo run saved to the tracked store survives the loss of
+its run folder and resumes from its checkpoint; a committed finished run is skipped, not redone."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+from test_run_state import _load
+
+
+def _ppo_kw(run_dir):
+    return dict(env_id="TAC-ButtonPress-v1", method="ee_space", total_steps=240, num_envs=1, run_dir=run_dir,
+                checkpoint_every=120, eval_every=240, eval_variations=1, rollout_envs=1, eval_sampled=False)
+
+
+def test_save_then_restore_resumes_an_unfinished_run_in_a_fresh_run_dir(tmp_path):
+    train_ppo, archive = _load("train_ppo"), _load("run_archive")
+    runs, store = tmp_path / "runs", tmp_path / "store"
+    out = train_ppo.main(train_ppo.Args.for_task(**_ppo_kw(runs)))
+    # the same run cut off at 240 of 360 steps: a checkpoint and an unfinished state
+    state = json.loads((out / "state.json").read_text())
+    state["finished"] = False
+    (out / "state.json").write_text(json.dumps(state))
+    for name in ("final.json", "final.zip"):
+        (out / name).unlink()
+    (runs / "TAC-ButtonPress-v1" / "other" / "seed0").mkdir(parents=True)  # a folder without a run is not saved
+    rel = out.relative_to(runs)
+
+    done = archive.save(runs, store)
+    assert done["saved"] == [f"{rel} at 240"]
+    assert (store / rel / "checkpoints" / "latest.zip").exists() and not (store / rel / "tb").exists()
+    shutil.rmtree(runs)  # a fresh clone: the run folders are gone
+
+    done = archive.restore(store, runs)
+    assert done["restored"] == [f"{rel} at 240"]
+    out = train_ppo.main(train_ppo.Args.for_task(**{**_ppo_kw(runs), "total_steps": 360}, resume=True))
+    state = json.loads((out / "state.json").read_text())
+    assert state["finished"] and state["timesteps"] == 360
+    assert [e["env_steps"] for e in state["evals"]] == [240, 360]
+
+    assert archive.restore(store, runs)["kept"] == [f"{rel} (here at finished)"]  # a run further here is not rolled back
+    assert archive.save(runs, store)["dropped"] == [f"{rel} (finished)"]
+    assert not (store / rel).exists()
+
+
+def test_a_committed_finished_run_is_skipped_by_resume(tmp_path):
+    train_ppo, archive = _load("train_ppo"), _load("run_archive")
+    runs, records = tmp_path / "runs", tmp_path / "records"
+    config = {"env_id": "TAC-ButtonPress-v1", "method": "ee_space", "exp_name": "ee_space", "seed": 0}
+    record = records / "TAC-ButtonPress-v1" / "ee_space" / "seed0.json"
+    record.parent.mkdir(parents=True)
+    record.write_text(json.dumps({"config": config, "evals": [{"env_steps": 240, "success_rate": 1.0}]}))
+
+    assert archive.restore(tmp_path / "empty_store", runs, records)["finished_markers"] == [str(runs / "TAC-ButtonPress-v1" / "ee_space" / "seed0")]
+    out = train_ppo.main(train_ppo.Args.for_task(**_ppo_kw(runs), resume=True))
+    assert not (out / "final.zip").exists() and not (out / "checkpoints").exists()  # nothing was trained
+    assert json.loads((out / "eval.json").read_text())[0]["success_rate"] == 1.0
+    assert archive.restore(tmp_path / "empty_store", runs, records)["finished_markers"] == []  # written once
