@@ -61,7 +61,8 @@ class Args:
     single_keypoint: bool = False
     """the script's single-keypoint plan (door: handle_top only, ground_truth:handle_top)"""
     two_level_plan: bool = False
-    """door: the plan whose every step fits two priority levels (TwoLevelDoorScript) instead of four in chunks"""
+    """door: the plan whose every step fits two priority levels (TwoLevelDoorScript; with --single-keypoint
+    --robust-plan, TwoLevelRobustSingleKeypointDoorScript) instead of more in chunks"""
     robust_plan: bool = False
     """door, with --single-keypoint: the plan that takes the lever wherever the hand stops on it and grasps again (RobustSingleKeypointDoorScript)"""
     episodes: int = 40
@@ -254,7 +255,7 @@ def _demo_key(args: Args, keypoints: str, levels: int) -> str:
     if args.two_level_plan:  # only when set, so caches written before the option stay valid
         key["plan"] = "two_level"
     if args.robust_plan:
-        key["plan"] = "robust_single_keypoint"
+        key["plan"] = "two_level_robust_single_keypoint" if args.two_level_plan else "robust_single_keypoint"
     if args.handle_families:
         key["handle_families"] = list(args.handle_families)
     group = _default_group(args.env_id)

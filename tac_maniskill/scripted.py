@@ -101,7 +101,8 @@ class ScriptConfig:
     single-keypoint policy that learned keypoints are evaluated with)"""
     two_level_plan: bool = False
     """door only: the plan whose every step fits two priority levels (no round-robin chunks;
-    :class:`TwoLevelDoorScript`), the one a memoryless policy can be cloned from"""
+    :class:`TwoLevelDoorScript`, with single_keypoint and robust_plan
+    :class:`TwoLevelRobustSingleKeypointDoorScript`), the one a memoryless policy can be cloned from"""
     robust_plan: bool = False
     """door, with single_keypoint: the single-keypoint plan that takes the lever wherever the
     hand stops on it and grasps again when it loses it (:class:`RobustSingleKeypointDoorScript`)"""
@@ -428,11 +429,29 @@ class RobustSingleKeypointDoorScript(SingleKeypointDoorScript):
         return bool(r.norm() < 0.015 and abs(r[0]) < self.AT_POINT_PLANE)
 
 
+class TwoLevelRobustSingleKeypointDoorScript(TwoLevelDoorScript, RobustSingleKeypointDoorScript):
+    """:class:`RobustSingleKeypointDoorScript` sent two controllers a step (:class:`TwoLevelDoorScript`'s
+    phases): the plan a memoryless single-keypoint policy is cloned from. Sent over two levels,
+    the robust plan's three-controller reach goes out in round-robin chunks ((attractor,
+    pointing), (fingers, none)) whose next one the state cannot show while the arm stands still:
+    a clone of it was seen repeating one chunk in front of a paddle until time ran out. Here
+    the reach keeps only the pointing rotation, and creeping also ends where the hand has
+    stopped near the point (:meth:`DoorScript._stalled`, which the arm's joint speeds in the
+    observation show), not only after :attr:`DoorScript.CREEP_STEPS` counted steps."""
+
+    def transition(self, v):
+        if self.phase == "creep" and self._stalled() and v.rel(self.GRASP).norm() < self.BLOCKED_NEAR:
+            self._goto("turn" if v.scalar("door_angle") < self.LATCH else "close")
+            return
+        super().transition(v)
+
+
 CONTROLLER_SETS = ("keypoints+axes", "manual")
 SCRIPTS = {"button_press": ButtonScript, "block_tumble": BlockScript, "door_open": DoorScript}
 MANUAL_SCRIPTS = {"block_tumble": ManualBlockScript}  # tasks whose plan needs other names in the manual set
 SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_top")}
 ROBUST_SINGLE_KEYPOINT = {"door_open": RobustSingleKeypointDoorScript}
+TWO_LEVEL_ROBUST_SINGLE_KEYPOINT = {"door_open": TwoLevelRobustSingleKeypointDoorScript}
 TWO_LEVEL_SCRIPTS = {"door_open": TwoLevelDoorScript}  # tasks whose own plan needs more than two levels
 
 
@@ -459,9 +478,12 @@ def script_for(args: ScriptConfig) -> tuple[type, str]:
         if task not in TWO_LEVEL_SCRIPTS:
             raise ValueError(f"--two-level-plan: allowed only for {[e for e, t in TASK_OF_ENV.items() if t in TWO_LEVEL_SCRIPTS]} "
                              f"(the other plans fit two levels already), not {args.env_id}")
+        if args.single_keypoint and args.robust_plan and args.controller_set == "keypoints+axes":
+            return TWO_LEVEL_ROBUST_SINGLE_KEYPOINT[task], SINGLE_KEYPOINT[task][1]
         if args.single_keypoint or args.controller_set != "keypoints+axes":
-            raise ValueError("--two-level-plan: the 4-keypoint plan over the keypoints+axes set only "
-                             f"(got --single-keypoint {args.single_keypoint}, --controller-set {args.controller_set!r})")
+            raise ValueError("--two-level-plan: the 4-keypoint plan, or with --single-keypoint the robust one (--robust-plan), over "
+                             f"the keypoints+axes set (got --single-keypoint {args.single_keypoint}, --robust-plan {args.robust_plan}, "
+                             f"--controller-set {args.controller_set!r})")
         return TWO_LEVEL_SCRIPTS[task], "ground_truth"
     if args.robust_plan and not args.single_keypoint:
         raise ValueError("--robust-plan: the door's single-keypoint plan only; add --single-keypoint")

@@ -8,6 +8,7 @@ level count its PPO policies train with.
 """
 
 import json
+from types import SimpleNamespace
 
 import pytest
 
@@ -15,7 +16,8 @@ from scripted_tac import Args, main
 
 import torch
 
-from tac_maniskill.scripted import DoorScript, RobustSingleKeypointDoorScript, SingleKeypointDoorScript, TwoLevelDoorScript, chunk_plan
+from tac_maniskill.scripted import (DoorScript, RobustSingleKeypointDoorScript, SingleKeypointDoorScript, TwoLevelDoorScript,
+                                    TwoLevelRobustSingleKeypointDoorScript, chunk_plan)
 
 CASES = {
     "TAC-ButtonPress-v1": [0, 1],
@@ -197,3 +199,45 @@ def test_robust_single_keypoint_reach_ends_where_the_hand_stops_on_the_lever():
 def test_robust_single_keypoint_plan_needs_the_single_keypoint_plan(tmp_path):
     with pytest.raises(ValueError, match="--robust-plan: the door's single-keypoint plan only; add --single-keypoint"):
         main(Args(env_id="TAC-DoorOpen-v1", out=tmp_path / "b.json", robust_plan=True))
+
+
+def test_two_level_robust_plan_ends_a_stalled_creep_near_the_point():
+    """Creeping onto the point's plane, the hand stops 2.2 cm from it (seen on config_a paddles:
+    a clone of the counted exit crept there until time ran out). The two-level robust plan turns
+    from there as soon as the hand has stopped; the robust plan waits out CREEP_STEPS; a hand
+    still moving keeps creeping."""
+    r = torch.tensor([-0.02, 0.01, 0.0])
+    view = SimpleNamespace(rel=lambda k: r, scalar=lambda key: 0.0, contact=0.0, controller_names=["force(x_obj)@kp0"])
+
+    def creeping(cls, moved):
+        script = _reaching(cls, 4, moved)
+        script.phase = "creep"
+        script.transition(view)
+        return script.phase
+
+    assert creeping(TwoLevelRobustSingleKeypointDoorScript, 0.0) == "turn"
+    assert creeping(TwoLevelRobustSingleKeypointDoorScript, 0.01) == "creep"
+    assert creeping(RobustSingleKeypointDoorScript, 0.0) == "creep"
+    far = _reaching(TwoLevelRobustSingleKeypointDoorScript, 4, 0.0)
+    far.phase, r[1] = "creep", 0.04  # stopped, but 4.5 cm from the point: not on the lever yet
+    far.transition(view)
+    assert far.phase == "creep"
+
+
+def test_two_level_robust_plan_opens_a_tight_paddle_two_controllers_a_step(tmp_path, monkeypatch):
+    """config_a held-out door 10 (the tightest standoff) with the jitter-free point: opened, and
+    no step asks for more than two controllers (no round-robin chunks for a clone to guess)."""
+    lengths = []
+    act = TwoLevelRobustSingleKeypointDoorScript.act
+
+    def spy(self, view):
+        names = act(self, view)
+        lengths.append(len(names))
+        return names
+
+    monkeypatch.setattr(TwoLevelRobustSingleKeypointDoorScript, "act", spy)
+    result = main(Args(env_id="TAC-DoorOpen-v1", split="test", handle_family="config_a", out=tmp_path / "r.json", variations=[10],
+                       single_keypoint=True, robust_plan=True, two_level_plan=True))
+    assert result["priority_levels"] == 2 and result["keypoints"] == "ground_truth:handle_top"
+    assert result["success_rate"] == 1.0, result["results"]
+    assert lengths and max(lengths) == 2
