@@ -56,6 +56,8 @@ class Args:
     check_episodes: int = 48
     stall_patience: Optional[int] = None
     """the stall rule of the fast setting and of the check (default: the task's preset; the check uses 40 where that is off)"""
+    stall_far: Optional[float] = None
+    """... stopping only while the TCP is farther than this from the object (m; default: the task's preset)"""
     policy: dict[str, Path] = field(default_factory=dict)
     """per case, another frozen policy, as pairs: --policy door_config_a runs/…/final.zip"""
     out: Optional[Path] = None
@@ -82,6 +84,7 @@ def time_setting(targs: T.Args, iterations: int) -> dict:
     n_ep = targs.episodes_per_iteration * iterations
     trainer_s = float(np.sum([e["seconds"] - e["rollout_wall_s"] for e in entries]))
     return {"seconds_per_iteration": round(seconds, 2), "workers": targs.workers, "stall_patience": targs.stall_patience,
+            "stall_far": targs.stall_far,
             "policy_steps_per_episode": round(sum(e["steps"] for e in entries) / n_ep, 1),
             "stopped_episodes": int(sum(e.get("stopped", 0) for e in entries)), "success": float(np.mean([e["success"] for e in entries])),
             "worker_share": {k: round(v / busy, 3) for k, v in worker.items()} if busy else {},
@@ -92,6 +95,8 @@ def time_setting(targs: T.Args, iterations: int) -> dict:
 def check_stall(args: Args, case: str) -> dict:
     targs = trainer_args(args, case)
     targs.stall_patience = args.stall_patience or targs.stall_patience or 40
+    if args.stall_far is not None:
+        targs.stall_far = args.stall_far
     kw = dict(env_id=targs.env_id, policy=str(targs.policy), handle_family=targs.handle_family, object_cells=targs.object_cells,
               sampled_actions=targs.sampled_actions, stall=T.stall_rule(targs), shadow_stall=True)
     torch.manual_seed(0)
@@ -109,7 +114,7 @@ def check_stall(args: Args, case: str) -> dict:
     g_stop = gradient_from_sums(torch.as_tensor(res.sum_rg), torch.as_tensor(res.sum_g), n, a1, c1)
     g_full = gradient_from_sums(torch.as_tensor(res.sum_rg_full), torch.as_tensor(res.sum_g), n, a2, c2)
     cos = float(torch.nn.functional.cosine_similarity(g_stop.double(), g_full.double(), dim=0))
-    return {"episodes": n, "stall_patience": targs.stall_patience, "stall_min_gain": targs.stall_min_gain,
+    return {"episodes": n, "stall_patience": targs.stall_patience, "stall_min_gain": targs.stall_min_gain, "stall_far": targs.stall_far,
             "success": float(np.mean([e["success"] for e in eps])),
             "stopped": len(stopped), "stopped_but_succeeded": int(sum(e["success"] for e in stopped)),
             "policy_steps_per_episode_full": round(float(np.mean([e["steps"] for e in eps])), 1),
@@ -133,6 +138,8 @@ def main(args: Args) -> dict:
         else:
             base = time_setting(trainer_args(args, case, workers=0, stall_patience=0), args.iterations)
             over = {} if args.stall_patience is None else {"stall_patience": args.stall_patience}
+            if args.stall_far is not None:
+                over["stall_far"] = args.stall_far
             fast = time_setting(trainer_args(args, case, workers=args.workers, **over), args.iterations)
             out[case] = {"baseline": base, "fast": fast, "ratio": round(base["seconds_per_iteration"] / fast["seconds_per_iteration"], 2)}
         out[case]["bench_wall_s"] = round(time.time() - t0, 1)

@@ -89,6 +89,8 @@ class Args:
     """end a training episode after this many policy steps without progress (0: never; default: the task's)"""
     stall_min_gain: float = 0.2
     """progress: the task's shaping potential beating its best by this much (reward units)"""
+    stall_far: Optional[float] = None
+    """stop a stalled episode only while the TCP is farther than this from the object (m; 0: anywhere; default: the task's)"""
     run_dir: Path = Path("runs/reinforce")
     seed: int = 0
     threads: int = 1
@@ -102,6 +104,8 @@ class Args:
     def __post_init__(self):
         if self.stall_patience is None and self.env_id in ENV_IDS:
             self.stall_patience = task(self.env_id).reinforce_stall_patience
+        if self.stall_far is None and self.env_id in ENV_IDS:
+            self.stall_far = task(self.env_id).reinforce_stall_far
 
 
 def run_path(args: Args) -> Path:
@@ -148,10 +152,12 @@ def _validate(args: Args) -> None:
         raise ValueError(f"workers={args.workers}, stall_patience={args.stall_patience}: allowed >= 0")
     if args.stall_patience and args.stall_min_gain <= 0:
         raise ValueError(f"stall_min_gain={args.stall_min_gain}: must be > 0")
+    if args.stall_far is not None and args.stall_far < 0:
+        raise ValueError(f"stall_far={args.stall_far}: allowed 0 (anywhere) or a distance > 0 m")
 
 
 def stall_rule(args: Args) -> Optional[StallStop]:
-    return StallStop(args.stall_patience, args.stall_min_gain) if args.stall_patience else None
+    return StallStop(args.stall_patience, args.stall_min_gain, args.stall_far or 0.0) if args.stall_patience else None
 
 
 def make_pool(args: Args) -> RolloutPool:

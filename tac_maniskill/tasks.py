@@ -37,6 +37,8 @@ class Task:
     keypoint_names: tuple[str, ...] = ()  #: the env's semantic keypoints, in ``kp0, kp1, ...`` order
     #: REINFORCE: policy steps without progress after which a training episode stops (0: never)
     reinforce_stall_patience: int = 0
+    #: REINFORCE: ... and only while the TCP is farther than this from the object (m; 0: anywhere)
+    reinforce_stall_far: float = 0.0
     #: the paper's Table I: success on 15 held-out variations, (mean, std) over 5 seeds, per method
     paper: Mapping[str, tuple[float, float]] = field(default_factory=dict, hash=False)
 

@@ -92,6 +92,21 @@ def test_stall_watch_fires_after_patience_steps_without_progress():
         StallStop(min_gain=0.0)
 
 
+def test_a_distance_gated_stall_fires_only_while_the_hand_is_away_from_the_object():
+    """With ``far``: no progress for ``patience`` steps stops the episode only while the TCP is
+    farther than ``far`` from the handle (a hand holding the lever against the latch is not stuck)."""
+    watch = _StallWatch(StallStop(patience=2, min_gain=0.5, far=0.05), lambda i: i["door_angle"])
+    dists = [0.30, 0.30, 0.02, 0.02, 0.10]  # m: away, away, at the handle (stalled, but held), away again
+    fired = [watch.stalled({"door_angle": 0.0, "tcp_to_handle": d}) for d in dists]
+    assert fired == [False, False, False, False, True]
+    anywhere = _StallWatch(StallStop(patience=2, min_gain=0.5), lambda i: i["door_angle"])
+    assert [anywhere.stalled({"door_angle": 0.0, "tcp_to_handle": d}) for d in dists] == [False, False, True, True, True]
+    with pytest.raises(ValueError, match="far"):
+        StallStop(far=-0.1)
+    with pytest.raises(ValueError, match="tcp_to_handle or tcp_to_block"):
+        _StallWatch(StallStop(patience=1, far=0.05), lambda i: 0.0).stalled({"door_angle": 0.0})
+
+
 @pytest.fixture(scope="module")
 def block_policy():
     from pathlib import Path

@@ -56,16 +56,22 @@ def _scalar(x: Any) -> float:
 class StallStop:
     """End an episode whose shaping potential has not beaten its best by ``min_gain`` (reward
     units: 10 per metre closer, per radian of handle or block, 100 per radian of door) for
-    ``patience`` policy steps."""
+    ``patience`` policy steps; with ``far`` > 0, only while the TCP is also farther than ``far``
+    (m) from the object (``tcp_to_handle`` / ``tcp_to_block``): a hand at the object may be in a
+    long stretch without shaping progress on the way to success (the door's grasp and its turn
+    against the latch), a hand that stays away from it is not."""
 
     patience: int = 40
     min_gain: float = 0.2
+    far: float = 0.0
 
     def __post_init__(self):
         if self.patience < 1:
             raise ValueError(f"StallStop.patience={self.patience}: allowed >= 1 policy steps")
         if self.min_gain <= 0:
             raise ValueError(f"StallStop.min_gain={self.min_gain}: must be > 0 (reward units)")
+        if self.far < 0:
+            raise ValueError(f"StallStop.far={self.far}: allowed 0 (no distance condition) or a distance > 0 m")
 
 
 class _StallWatch:
@@ -73,6 +79,7 @@ class _StallWatch:
     (r_t − (Φ_t − Φ_{t−1}): the time penalty, the force penalty) over the stalled stretch."""
 
     KEYS = ("tcp_to_handle", "handle_angle", "door_angle", "tcp_to_block", "tumble_angle")
+    DISTANCES = ("tcp_to_handle", "tcp_to_block")  # m, the TCP to the object
 
     def __init__(self, rule: StallStop, potential: Callable[[dict], float]):
         self.rule, self.potential = rule, potential
@@ -89,6 +96,12 @@ class _StallWatch:
             self.best, self.since = phi, 0
         else:
             self.since += 1
+        if self.rule.far > 0:
+            dist = next((_scalar(info[k]) for k in self.DISTANCES if k in info), None)
+            if dist is None:
+                raise ValueError(f"StallStop.far needs the TCP's distance to the object in info ({' or '.join(self.DISTANCES)})")
+            if dist <= self.rule.far:
+                return False
         return self.since >= self.rule.patience
 
     def rate(self) -> float:
