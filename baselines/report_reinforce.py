@@ -8,7 +8,8 @@ run is reported at the iteration it reached, and marked so) and writes, per env 
 the training episodes, smoothed over 5 iterations, and the greedy keypoint on the held-out test
 variations), ``keypoints_<name>_seed<k>.png`` copies of each finished run's keypoint figure,
 ``runs/<name>/seed<k>.json`` (the run's history) and ``summary.json``
-(``{name: {"seeds", "iterations", "final_eval": {mean, std, per_seed}, "wall_min"}}``).
+(``{name: {"seeds", "iterations", "final_eval": {mean, std, per_seed}, "wall_min"}}``; a case
+without runs under ``--run-dir`` keeps the entry and files already there).
 """
 
 from __future__ import annotations
@@ -77,7 +78,9 @@ def main(args: Args) -> dict:
     if not runs:
         raise FileNotFoundError(f"no REINFORCE runs with a history under {args.run_dir}")
     args.out.mkdir(parents=True, exist_ok=True)
-    summary = {}
+    committed = args.out / "summary.json"
+    # a case with no run under --run-dir (a fresh clone before run_archive.py restore) keeps its committed entry
+    summary = {k: v for k, v in json.loads(committed.read_text()).items() if k not in runs} if committed.exists() else {}
     for name, seeds in runs.items():
         plot(name, seeds, args.out / f"curves_{name}.png", args.smooth)
         for stale in set((args.out / "runs" / name).glob("seed*.json")) - {args.out / "runs" / name / f"seed{k}.json" for k in seeds}:

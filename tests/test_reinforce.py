@@ -173,8 +173,11 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     stale = tmp_path / "report" / "runs" / "TAC-BlockTumble-v1" / "seed7.json"  # from a run since moved away
     stale.parent.mkdir(parents=True)
     stale.write_text("{}")
+    other = {"seeds": 3, "final_eval": {"mean": 0.5, "std": 0.1, "per_seed": {}}}  # a case committed earlier, its runs not here
+    (tmp_path / "report" / "summary.json").write_text(json.dumps({"TAC-DoorOpen-v1-config_a": other}))
     summary = report_reinforce.main(report_reinforce.Args(run_dir=tmp_path, out=tmp_path / "report"))
     assert not stale.exists() and (stale.parent / "seed0.json").exists()
+    assert summary["TAC-DoorOpen-v1-config_a"] == other
     s = summary["TAC-BlockTumble-v1"]
     assert s["seeds"] == 1 and s["final_eval"]["per_seed"][0]["finished"]
     assert s["final_eval"]["mean"] == final["eval"]["success_rate"]
