@@ -64,8 +64,10 @@ class Task:
 #
 # REINFORCE stall stops (tac_maniskill.reinforce.rollouts): measured on 48 episodes of a fresh ψθ
 # each (bench_reinforce.py --check-stall), on the block the stopped returns give the gradient
-# of the full ones (cosine 0.9997); on the door, where every such episode fails and the gradient
-# is the shaping terms', they do not (cosine -0.79), so the door runs its episodes to the end.
+# of the full ones (cosine 0.9999). On the door an ungated stop cut 5 of 8 successes (the grasp
+# and the turn against the latch are long stretches without shaping progress); stopping only
+# while the TCP is over 10 cm from the handle's middle cut none of 5, stopped 28 of 48 episodes
+# (229 -> 156 policy steps an episode) and kept the gradient (cosine 0.9993).
 REGISTRY: dict[str, Task] = {
     t.env_id: t
     for t in (
@@ -86,6 +88,7 @@ REGISTRY: dict[str, Task] = {
              budget=1_000_000, gains={"f_d": 80.0, "k_f": 1.5e-4, "curl_speed": 0.015},  # 1.2 cm/step pull
              refresh="policy_step", default_gripper="open",
              keypoint_names=("handle_root", "handle_middle", "handle_end", "handle_top"),
+             reinforce_stall_patience=40, reinforce_stall_far=0.10,
              paper={"ee_space": (0.0, 0.0), "tac_manual": (0.97, 0.01), "tac_keypoints_axes": (0.94, 0.05)}),
     )
 }
