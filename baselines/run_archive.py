@@ -9,10 +9,10 @@ tracked folder; ``restore`` puts it back and marks the runs already reported as 
 
 A run is a folder with a ``state.json``: ``train_ppo`` runs (``<env id>/<exp name>/seed<k>``,
 progress ``timesteps``) and ``train_keypoints_reinforce`` runs (``reinforce_frozen/<case>/seed<k>``,
-progress ``iteration``). What is kept of one is its resume point only: ``config.json``,
-``state.json``, ``eval.json`` and ``checkpoints/`` (the latest checkpoint and, for PPO, the
-reward normaliser); TensorBoard logs and final policies are not (a finished run is reported by
-``report.py`` / ``report_reinforce.py`` from its committed JSON).
+progress ``iteration``). What is kept of one is its resume point: ``config.json``,
+``state.json``, ``eval.json``, ``checkpoints/`` (the latest checkpoint and, for PPO, the reward
+normaliser) and ``tb/`` (its TensorBoard log so far); a finished run is not kept (it is reported
+by ``report.py`` / ``report_reinforce.py`` from its committed JSON).
 """
 
 from __future__ import annotations
@@ -25,8 +25,10 @@ from typing import Union
 
 import tyro
 
-#: the files of a run folder that resume it (``checkpoints/`` is copied whole)
+#: the files of a run folder that resume it ...
 RESUME_FILES = ("config.json", "state.json", "eval.json")
+#: ... and its folders, copied whole: the latest checkpoint, and the TensorBoard log so far (tens of kB)
+RESUME_FOLDERS = ("checkpoints", "tb")
 #: largest file kept: a resume point is a small MLP / keypoint net with its optimiser state
 MAX_FILE_BYTES = 20 * 2**20
 
@@ -70,12 +72,16 @@ def _copy_resume_point(src: Path, dest: Path) -> None:
     for name in RESUME_FILES:
         if (src / name).exists():
             shutil.copy2(src / name, tmp / name)
-    for f in sorted((src / "checkpoints").iterdir()):
-        if f.is_file() and ".tmp" not in f.name:
+    for folder in RESUME_FOLDERS:
+        for f in sorted((src / folder).rglob("*")) if (src / folder).is_dir() else []:
+            if not f.is_file() or ".tmp" in f.name:
+                continue
             if f.stat().st_size > MAX_FILE_BYTES:
                 shutil.rmtree(tmp)
                 raise ValueError(f"{f} is {f.stat().st_size / 2**20:.1f} MiB, over the {MAX_FILE_BYTES // 2**20} MiB a resume point may hold")
-            shutil.copy2(f, tmp / "checkpoints" / f.name)
+            copy = tmp / f.relative_to(src)
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(f, copy)
     shutil.rmtree(dest, ignore_errors=True)
     tmp.replace(dest)
 

@@ -29,7 +29,8 @@ def test_save_then_restore_resumes_an_unfinished_run_in_a_fresh_run_dir(tmp_path
 
     done = archive.save(runs, store)
     assert done["saved"] == [f"{rel} at 240"]
-    assert (store / rel / "checkpoints" / "latest.zip").exists() and not (store / rel / "tb").exists()
+    assert (store / rel / "checkpoints" / "latest.zip").exists() and list((store / rel / "tb").rglob("events.out.tfevents*"))
+    assert not (store / rel / "final.zip").exists()
     shutil.rmtree(runs)  # a fresh clone: the run folders are gone
 
     done = archive.restore(store, runs)
