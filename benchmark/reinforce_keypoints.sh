@@ -7,7 +7,7 @@
 #
 #   bash benchmark/reinforce_keypoints.sh block            # the block, its shipped fine-tuned policy
 #   bash benchmark/reinforce_keypoints.sh door_config_a    # new handle families, the three-family
-#   bash benchmark/reinforce_keypoints.sh door_config_b    #   jitter clone of the robust plan, sampled actions
+#   bash benchmark/reinforce_keypoints.sh door_config_b    #   jitter clone of the two-level robust plan, sampled actions
 #
 # Every run is --resume: re-running after an interruption continues the unfinished run from its
 # last iteration and skips finished ones. Then:
@@ -28,7 +28,7 @@ case $case in
     task=(--env-id TAC-BlockTumble-v1 --policy assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip) ;;
   door_config_a|door_config_b)
     task=(--env-id TAC-DoorOpen-v1 --handle-family "${case#door_}" --sampled-actions
-          --policy assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust.zip) ;;
+          --policy assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip) ;;
   *)
     echo "unknown case $case: allowed block, door_config_a, door_config_b" >&2; exit 2 ;;
 esac
