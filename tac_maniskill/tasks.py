@@ -64,10 +64,11 @@ class Task:
 #
 # REINFORCE stall stops (tac_maniskill.reinforce.rollouts): measured on 48 episodes of a fresh ψθ
 # each (bench_reinforce.py --check-stall), on the block the stopped returns give the gradient
-# of the full ones (cosine 0.9999). On the door an ungated stop cut 5 of 8 successes (the grasp
-# and the turn against the latch are long stretches without shaping progress); stopping only
-# while the TCP is over 10 cm from the handle's middle cut none of 5, stopped 28 of 48 episodes
-# (229 -> 156 policy steps an episode) and kept the gradient (cosine 0.9993).
+# of the full ones (cosine 0.9999). On the door an ungated stop cut 5 of 8 successes of the
+# three-family clone (the grasp and the turn against the latch are long stretches without shaping
+# progress); stopping only while the TCP is over 10 cm from the handle's middle cut none of 5
+# (the simple-handle policy), stopped 28 of 48 episodes (229 -> 156 policy steps an episode) and
+# kept the gradient (cosine 0.9993). docs/experiments.md, "The cost of an iteration".
 REGISTRY: dict[str, Task] = {
     t.env_id: t
     for t in (
