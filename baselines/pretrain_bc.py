@@ -61,8 +61,7 @@ class Args:
     single_keypoint: bool = False
     """the script's single-keypoint plan (door: handle_top only, ground_truth:handle_top)"""
     two_level_plan: bool = False
-    """door: the plan whose every step fits two priority levels (TwoLevelDoorScript; with --single-keypoint
-    --robust-plan, TwoLevelRobustSingleKeypointDoorScript) instead of more in chunks"""
+    """door: the plan whose every step fits two priority levels (TwoLevelDoorScript; with --single-keypoint --robust-plan TwoLevelRobustSingleKeypointDoorScript)"""
     robust_plan: bool = False
     """door, with --single-keypoint: the plan that takes the lever wherever the hand stops on it and grasps again (RobustSingleKeypointDoorScript)"""
     episodes: int = 40
