@@ -29,8 +29,9 @@ import tyro
 RESUME_FILES = ("config.json", "state.json", "eval.json")
 #: ... and its folders, copied whole: the latest checkpoint, and the TensorBoard log so far (tens of kB)
 RESUME_FOLDERS = ("checkpoints", "tb")
-#: largest file kept: a resume point is a small MLP / keypoint net with its optimiser state
-MAX_FILE_BYTES = 20 * 2**20
+#: largest file kept: a PPO resume point (an MLP with its optimiser state) is ~300 kB; a run with a
+#: bigger file (REINFORCE's ψθ with its Adam state is ~19 MB) is skipped and named, not committed
+MAX_FILE_BYTES = 4 * 2**20
 
 
 def progress(state: dict) -> int:
@@ -88,13 +89,18 @@ def _copy_resume_point(src: Path, dest: Path) -> None:
 
 def save(run_dir: Path, store: Path) -> dict[str, list[str]]:
     """Copy every unfinished run's resume point from ``run_dir`` to ``store`` (replacing the
-    stored one); drop stored runs that are finished in ``run_dir`` now. Returns what it did."""
+    stored one; one with a file over :data:`MAX_FILE_BYTES` is skipped and listed); drop stored
+    runs that are finished in ``run_dir`` now. Returns what it did."""
     run_dir, store = Path(run_dir), Path(store)
-    done: dict[str, list[str]] = {"saved": [], "dropped": []}
+    done: dict[str, list[str]] = {"saved": [], "skipped": [], "dropped": []}
     for rel, state in unfinished_runs(run_dir).items():
         dest = store / rel
         dest.parent.mkdir(parents=True, exist_ok=True)
-        _copy_resume_point(run_dir / rel, dest)
+        try:
+            _copy_resume_point(run_dir / rel, dest)
+        except ValueError as e:  # too large to commit: say so, keep any earlier stored point
+            done["skipped"].append(f"{rel} at {progress(state)}: {e}")
+            continue
         done["saved"].append(f"{rel} at {progress(state)}")
     for state_file in sorted(store.glob("**/state.json")):
         rel = state_file.parent.relative_to(store)
