@@ -459,10 +459,13 @@ def _train(args: Args) -> Path:
     total = _validate(args)
     out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path = out / "state.json"
-    if args.resume and state_path.exists() and read_run_state(out).get("finished"):
-        # also a finished run restored without its policy (run_archive.py restore's marker)
-        print(f"{out} is already finished ({read_run_state(out)['timesteps']} steps)")
-        return out
+    if args.resume and (state_path.exists() or (out / "final.json").exists()):
+        # before any env is built; also a finished run restored without its policy (run_archive.py restore's
+        # marker) and one whose state.json was deleted after it was found corrupt (rebuilt from final.json)
+        done = read_run_state(out) if state_path.exists() else rebuild_run_state(out)
+        if done.get("finished"):
+            print(f"{out} is already finished ({done['timesteps']} steps)")
+            return out
 
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
@@ -498,9 +501,6 @@ def _train(args: Args) -> Path:
     ckpt = out / "checkpoints" / "latest.zip"
     if args.resume and ckpt.exists():
         state = read_run_state(out) if state_path.exists() else rebuild_run_state(out)
-        if state.get("finished"):
-            print(f"{out} is already finished ({state['timesteps']} steps)")
-            return out
         _check_resume_config(args, out, venv)
         if args.reward_norm:
             saved = ckpt.parent / REWARD_NORM_FILE
