@@ -67,8 +67,9 @@ class Task:
 # of the full ones (cosine 0.9999). On the door an ungated stop cut 5 of 8 successes of the
 # three-family clone (the grasp and the turn against the latch are long stretches without shaping
 # progress); stopping only while the TCP is over 10 cm from the handle's middle cut none of 5
-# (the simple-handle policy), stopped 28 of 48 episodes (229 -> 156 policy steps an episode) and
-# kept the gradient (cosine 0.9993). docs/experiments.md, "The cost of an iteration".
+# (the simple-handle policy; none of 12 with the shipped two-level clone), stopped 28 of 48
+# episodes (229 -> 156 policy steps an episode; 210 -> 153) and kept the gradient (cosine 0.9993;
+# 0.9953). docs/experiments.md, "The cost of an iteration".
 REGISTRY: dict[str, Task] = {
     t.env_id: t
     for t in (
