@@ -25,6 +25,8 @@ from typing import Union
 
 import tyro
 
+from tac_maniskill.rl.runs import write_json
+
 #: the files of a run folder that resume it ...
 RESUME_FILES = ("config.json", "state.json", "eval.json")
 #: ... and its folders, copied whole: the latest checkpoint, and the TensorBoard log so far (tens of kB)
@@ -124,10 +126,10 @@ def finished_markers(records: Path, run_dir: Path) -> list[str]:
         evals = run["evals"]
         steps = int(evals[-1]["env_steps"]) if evals else 0
         folder.mkdir(parents=True, exist_ok=True)
-        (folder / "config.json").write_text(json.dumps(run["config"], indent=2) + "\n")
-        (folder / "eval.json").write_text(json.dumps(evals, indent=2) + "\n")
-        state = {"config": run["config"], "timesteps": steps, "evals": evals, "finished": True, "restored_from": str(path)}
-        (folder / "state.json").write_text(json.dumps(state, indent=2) + "\n")
+        write_json(folder / "config.json", run["config"])
+        write_json(folder / "eval.json", evals)
+        write_json(folder / "state.json", {"config": run["config"], "timesteps": steps, "evals": evals, "finished": True,
+                                           "restored_from": str(path)})
         written.append(str(folder))
     return written
 
