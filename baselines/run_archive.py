@@ -12,12 +12,15 @@ progress ``timesteps``) and ``train_keypoints_reinforce`` runs (``reinforce_froz
 progress ``iteration``). What is kept of one is its resume point: ``config.json``,
 ``state.json``, ``eval.json``, ``checkpoints/`` (the latest checkpoint and, for PPO, the reward
 normaliser) and ``tb/`` (its TensorBoard log so far); a finished run is not kept (it is reported
-by ``report.py`` / ``report_reinforce.py`` from its committed JSON).
+by ``report.py`` / ``report_reinforce.py`` from its committed JSON). A torch checkpoint
+(``*.pt``: REINFORCE's ψθ with its Adam state, 19 MB) is kept as its half-width compact copy
+``*.carry.pt`` (9.3 MB, :mod:`tac_maniskill.rl.carry`), which ``restore`` expands back.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,15 +28,17 @@ from typing import Union
 
 import tyro
 
+from tac_maniskill.rl.carry import CARRY_SUFFIX, read_compact, write_compact
 from tac_maniskill.rl.runs import write_json
 
 #: the files of a run folder that resume it ...
 RESUME_FILES = ("config.json", "state.json", "eval.json")
 #: ... and its folders, copied whole: the latest checkpoint, and the TensorBoard log so far (tens of kB)
 RESUME_FOLDERS = ("checkpoints", "tb")
-#: largest file kept: a PPO resume point (an MLP with its optimiser state) is ~300 kB; a run with a
-#: bigger file (REINFORCE's ψθ with its Adam state is ~19 MB) is skipped and named, not committed
-MAX_FILE_BYTES = 4 * 2**20
+#: largest file kept: a PPO resume point (an MLP with its optimiser state) is ~300 kB, the compact
+#: copy of a REINFORCE one (ψθ with its Adam state) 9.3 MB; a run with a bigger file is skipped and
+#: named, not committed
+MAX_FILE_BYTES = 10 * 2**20
 
 
 def progress(state: dict) -> int:
@@ -63,7 +68,7 @@ def unfinished_runs(run_dir: Path) -> dict[Path, dict]:
 def _atomic_copy(src: Path, dest: Path) -> None:
     """Copy so that a reader (a lane starting beside another) never sees a half-written file."""
     dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(f".{dest.name}.restore-tmp")
+    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.restore-tmp")
     shutil.copy2(src, tmp)
     tmp.replace(dest)
 
@@ -77,14 +82,19 @@ def _copy_resume_point(src: Path, dest: Path) -> None:
             shutil.copy2(src / name, tmp / name)
     for folder in RESUME_FOLDERS:
         for f in sorted((src / folder).rglob("*")) if (src / folder).is_dir() else []:
-            if not f.is_file() or ".tmp" in f.name:
+            if not f.is_file() or ".tmp" in f.name or f.name.endswith(CARRY_SUFFIX):
                 continue
-            if f.stat().st_size > MAX_FILE_BYTES:
-                shutil.rmtree(tmp)
-                raise ValueError(f"{f} is {f.stat().st_size / 2**20:.1f} MiB, over the {MAX_FILE_BYTES // 2**20} MiB a resume point may hold")
             copy = tmp / f.relative_to(src)
-            copy.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(f, copy)
+            if f.suffix == ".pt":  # a torch checkpoint: its compact copy
+                copy = copy.with_name(copy.name.removesuffix(".pt") + CARRY_SUFFIX)
+                write_compact(f, copy)
+            else:
+                copy.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(f, copy)
+            size = copy.stat().st_size
+            if size > MAX_FILE_BYTES:
+                shutil.rmtree(tmp)
+                raise ValueError(f"{copy.name} is {size / 2**20:.1f} MiB, over the {MAX_FILE_BYTES // 2**20} MiB a resume point may hold")
     shutil.rmtree(dest, ignore_errors=True)
     tmp.replace(dest)
 
@@ -152,7 +162,10 @@ def restore(store: Path, run_dir: Path, records: Path | None = None) -> dict[str
             (run_dir / rel / name).unlink(missing_ok=True)
         (run_dir / rel).mkdir(exist_ok=True)
         for f in state_file.parent.rglob("*"):
-            if f.is_file():
+            if f.is_file() and f.name.endswith(CARRY_SUFFIX):  # back to the full checkpoint train_* resume from
+                dest = run_dir / rel / f.relative_to(state_file.parent)
+                read_compact(f, dest.with_name(f.name.removesuffix(CARRY_SUFFIX) + ".pt"))
+            elif f.is_file():
                 _atomic_copy(f, run_dir / rel / f.relative_to(state_file.parent))
         done["restored"].append(f"{rel} at {progress(stored)}")
     if records is not None and Path(records).exists():

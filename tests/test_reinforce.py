@@ -201,6 +201,34 @@ def test_stop_at_ends_an_invocation_resumably(tmp_path, single_keypoint_policy):
     assert [h["iteration"] for h in state["history"]] == [1, 2] and not state["finished"]
 
 
+def test_a_stopped_run_survives_a_fresh_clone_through_the_run_archive(tmp_path, single_keypoint_policy):
+    import run_archive
+
+    runs, store = tmp_path / "runs", tmp_path / "store"
+    kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=runs / "reinforce_frozen", episodes_per_iteration=2,
+              eval_every=10, eval_variations=1, threads=1, workers=0, iterations=2, checkpoint_every=5)
+    out = T.main(T.Args(stop_at=1, **kw))
+    full = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    rel = out.relative_to(runs)
+    assert run_archive.save(runs, store)["saved"] == [f"{rel} at 1"]
+    carried = store / rel / "checkpoints" / "latest.carry.pt"
+    assert carried.stat().st_size <= run_archive.MAX_FILE_BYTES < (out / "checkpoints" / "latest.pt").stat().st_size
+    assert not (store / rel / "checkpoints" / "latest.pt").exists()
+
+    import shutil
+
+    shutil.rmtree(runs)  # a fresh clone
+    assert run_archive.restore(store, runs)["restored"] == [f"{rel} at 1"]
+    back = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    assert back["iteration"] == 1 and back["sched"] == full["sched"] and back["baseline"] == full["baseline"]
+    for k, v in full["net"].items():
+        assert back["net"][k].dtype == v.dtype and torch.allclose(back["net"][k], v, rtol=1e-3, atol=1e-5), k
+    assert all(float(back["opt"]["state"][i]["step"]) == float(s["step"]) for i, s in full["opt"]["state"].items())
+    T.main(T.Args(resume=True, **kw))
+    state = json.loads((out / "state.json").read_text())
+    assert state["finished"] and [h["iteration"] for h in state["history"]] == [1, 2]
+
+
 def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():
     env = gym.make("TAC-BlockTumble-v1", obs_mode="state", split="test", variation=0)
     env.reset(seed=0)

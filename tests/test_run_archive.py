@@ -30,12 +30,12 @@ def test_save_then_restore_resumes_an_unfinished_run_in_a_fresh_run_dir(tmp_path
     big = runs / "reinforce_frozen" / "case" / "seed0"  # a run whose checkpoint is too large to commit
     (big / "checkpoints").mkdir(parents=True)
     (big / "state.json").write_text(json.dumps({"iteration": 3, "finished": False}))
-    (big / "checkpoints" / "latest.pt").write_bytes(b"0" * (archive.MAX_FILE_BYTES + 1))
+    (big / "checkpoints" / "latest.npz").write_bytes(b"0" * (archive.MAX_FILE_BYTES + 1))
 
     done = archive.save(runs, store)
     assert done["saved"] == [f"{rel} at 240"]
     assert len(done["skipped"]) == 1 and "reinforce_frozen/case/seed0 at 3" in done["skipped"][0] and "MiB" in done["skipped"][0]
-    assert not (store / "reinforce_frozen").exists() or not list((store / "reinforce_frozen").rglob("*.pt"))
+    assert not (store / "reinforce_frozen").exists() or not list((store / "reinforce_frozen").rglob("latest.*"))
     shutil.rmtree(runs / "reinforce_frozen")
     assert (store / rel / "checkpoints" / "latest.zip").exists() and list((store / rel / "tb").rglob("events.out.tfevents*"))
     assert not (store / rel / "final.zip").exists()
