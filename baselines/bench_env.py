@@ -7,6 +7,9 @@ time is reported separately). ``ratio`` = task rate / PushCube-v1 rate. Each tas
 stepped, in the same rounds, with ManiSkill's own arm controller instead of the one the tasks
 switch to (:mod:`tac_maniskill.envs.ee_pose_cache`, the same simulation bit for bit):
 ``maniskill_controller_steps_per_s`` gives that rate and ``cache_speedup`` the task's rate over it.
+The door is stepped a third way, with its latch run through the batched tensor path instead of
+the CPU one (the same simulation bit for bit, ``tests/test_tasks.py``): ``batched_latch_steps_per_s``
+and ``latch_speedup``.
 
     python baselines/bench_env.py --out results/bench_env.json
 """
@@ -31,6 +34,7 @@ from tac_maniskill.envs.ee_pose_cache import uncache_ee_pose_at_base
 from tac_maniskill.tasks import ENV_IDS as TASK_IDS
 REFERENCE_ID = "PushCube-v1"
 UNCACHED = ":maniskill_controller"  # suffix of the task envs stepped with ManiSkill's own arm controller
+BATCHED_LATCH = "TAC-DoorOpen-v1:batched_latch"  # the door with its latch on the batched (GPU-sim) path
 
 
 def _maniskill_arm(env) -> None:
@@ -52,6 +56,9 @@ def main(args: Args) -> dict:
         raise ValueError(f"rounds={args.rounds} and steps_per_round={args.steps_per_round} must be >= 1")
     envs = {i: gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in (REFERENCE_ID, *TASK_IDS)}
     envs |= {f"{i}{UNCACHED}": gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in TASK_IDS}
+    envs[BATCHED_LATCH] = gym.make("TAC-DoorOpen-v1", obs_mode="state", control_mode="pd_ee_delta_pose")
+    door = envs[BATCHED_LATCH].unwrapped
+    door._hold_latch_cpu = door._hold_latch_batched
     ids = tuple(envs)
     rng = np.random.default_rng(args.seed)
     rates: dict[str, list[float]] = {i: [] for i in ids}
@@ -87,9 +94,14 @@ def main(args: Args) -> dict:
         if env_id in TASK_IDS:
             plain = statistics.median(rates[f"{env_id}{UNCACHED}"])
             result[env_id] |= {"maniskill_controller_steps_per_s": round(plain, 1), "cache_speedup": round(rate / plain, 3)}
+        if env_id == BATCHED_LATCH.split(":")[0]:
+            batched = statistics.median(rates[BATCHED_LATCH])
+            result[env_id] |= {"batched_latch_steps_per_s": round(batched, 1), "latch_speedup": round(rate / batched, 3)}
     print(f"{'env id':24s} {'steps/s':>9s} {'ratio':>7s} {'reset s':>8s} {'ManiSkill arm':>14s} {'speedup':>8s}")
     for env_id, r in result.items():
         extra = f" {r['maniskill_controller_steps_per_s']:14.1f} {r['cache_speedup']:8.3f}" if "cache_speedup" in r else ""
+        if "latch_speedup" in r:
+            extra += f"   batched latch {r['batched_latch_steps_per_s']:.1f} steps/s (latch speedup {r['latch_speedup']:.3f})"
         print(f"{env_id:24s} {r['steps_per_s']:9.1f} {r['ratio']:7.3f} {r['reset_s']:8.4f}{extra}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")

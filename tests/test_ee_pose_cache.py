@@ -56,3 +56,6 @@ def test_bench_env_reports_the_cache_speedup(tmp_path):
         r = out[env_id]
         assert r["maniskill_controller_steps_per_s"] > 0 and r["cache_speedup"] == pytest.approx(r["steps_per_s"] / r["maniskill_controller_steps_per_s"], rel=0.01)  # of rounded rates
     assert "cache_speedup" not in out["PushCube-v1"]
+    door = out["TAC-DoorOpen-v1"]
+    assert door["batched_latch_steps_per_s"] > 0 and door["latch_speedup"] == pytest.approx(door["steps_per_s"] / door["batched_latch_steps_per_s"], rel=0.01)
+    assert "latch_speedup" not in out["TAC-BlockTumble-v1"] and "TAC-DoorOpen-v1:batched_latch" not in out

@@ -325,3 +325,39 @@ def test_varied_button_spring_and_travel_and_chamfered_block_mass_come_from_the_
     assert body.mass == pytest.approx(BlockSpec.MASS, rel=1e-5)  # density from the chamfered volume
     assert [type(s).__name__ for s in body.collision_shapes] == ["PhysxCollisionShapeConvexMesh"]
     env.close()
+
+
+def test_the_cpu_latch_is_the_batched_latch_to_the_last_bit():
+    """The CPU fast path of the latch (SAPIEN's arrays) against the batched one it replaces there,
+    stepped side by side through random arm motion and pushes on the door that the latch holds."""
+    runs = []
+    for cpu_path in (True, False):
+        env = make("TAC-DoorOpen-v1", reward_mode="dense", split="test", variation=3)
+        env.reset(seed=0)
+        u = env.unwrapped
+        if not cpu_path:
+            u._hold_latch_cpu = u._hold_latch_batched
+        held = {"n": 0}
+        inner = u._hold_latch_cpu
+
+        def counting(inner=inner, u=u, held=held):
+            before = u.door._objs[0].qvel[0]
+            inner()
+            held["n"] += int(before != 0 and u.door._objs[0].qvel[0] == 0)
+
+        u._hold_latch_cpu = counting
+        hinge, _ = u.door.active_joints
+        hinge.set_drive_properties(stiffness=60.0, damping=1.0)  # an opening torque the latch holds
+        hinge.set_drive_target(torch.tensor([1.0]))
+        rng = np.random.default_rng(0)
+        trace = []
+        for _ in range(40):
+            obs, reward, *_ = env.step(torch.tensor(rng.uniform(-1, 1, 7), dtype=torch.float32))
+            trace.append((obs.numpy().copy(), reward.numpy().copy(), u.door._objs[0].qpos.copy(), u.door._objs[0].qvel.copy()))
+        runs.append((trace, held["n"]))
+        env.close()
+    (fast, n_fast), (batched, n_batched) = runs
+    assert n_fast > 0 and n_fast == n_batched
+    for a, b in zip(fast, batched):
+        for x, y in zip(a, b):
+            assert np.array_equal(x, y)

@@ -22,6 +22,7 @@ contact force exceeds ``FORCE_PENALTY_THRESHOLD`` (hitting the door or frame).
 
 from __future__ import annotations
 
+import numpy as np
 import sapien
 import torch
 
@@ -41,6 +42,7 @@ DOOR_YAW_RANGE = (-0.12, 0.12)  #: rad (±7°)
 SUCCESS_ANGLE = 0.436  #: rad (25°)
 LATCH_RELEASE = 1.22  #: handle angle that frees the latch, rad (70°)
 LATCH_ENGAGE = 0.02  #: door angle below which the latch bolt catches, rad
+_LATCH_RELEASE_F32, _LATCH_ENGAGE_F32 = np.float32(LATCH_RELEASE), np.float32(LATCH_ENGAGE)
 HANDLE_LIMIT = 1.57  #: rad
 DOOR_LIMIT = 1.57  #: rad
 HINGE_FRICTION = 0.02  #: N·m
@@ -130,22 +132,37 @@ class DoorOpenEnv(TACBaseEnv):
     # ------------------------------------------------------------------ latch
     def _after_simulation_step(self):
         super()._after_simulation_step()
-        if self.gpu_sim_enabled:
-            self.scene.px.gpu_fetch_articulation_qpos()
-            self.scene.px.gpu_fetch_articulation_qvel()
+        if not self.gpu_sim_enabled:
+            self._hold_latch_cpu()
+            return
+        self.scene.px.gpu_fetch_articulation_qpos()
+        self.scene.px.gpu_fetch_articulation_qvel()
+        if self._hold_latch_batched():
+            self.scene.px.gpu_apply_articulation_qpos()
+            self.scene.px.gpu_apply_articulation_qvel()
+
+    def _hold_latch_cpu(self):
+        """The latch on the CPU sim (one scene): the same test on SAPIEN's own arrays. It runs
+        every physics substep, and there the batched tensor view costs more than the physics."""
+        art = self.door._objs[0]
+        qpos, qvel = art.qpos, art.qvel  # float32 arrays; the float32 constants compare as the tensors do
+        if qpos[1] < _LATCH_RELEASE_F32 and qpos[0] < _LATCH_ENGAGE_F32 and (qpos[0] != 0 or qvel[0] != 0):
+            qpos[0], qvel[0] = 0.0, 0.0
+            art.qpos, art.qvel = qpos, qvel
+
+    def _hold_latch_batched(self) -> bool:
+        """The latch on every scene at once; True if it held a door (set its joint state)."""
         qpos, qvel = self.door.get_qpos(), self.door.get_qvel()
         latched = (qpos[:, 1] < LATCH_RELEASE) & (qpos[:, 0] < LATCH_ENGAGE)
         hold = latched & ((qpos[:, 0] != 0) | (qvel[:, 0] != 0))
         if not hold.any():
-            return
+            return False
         qpos, qvel = qpos.clone(), qvel.clone()
         qpos[hold, 0] = 0.0
         qvel[hold, 0] = 0.0
         self.door.set_qpos(qpos)
         self.door.set_qvel(qvel)
-        if self.gpu_sim_enabled:
-            self.scene.px.gpu_apply_articulation_qpos()
-            self.scene.px.gpu_apply_articulation_qvel()
+        return True
 
     # ------------------------------------------------------------------ measures and reward
     def door_angle(self) -> torch.Tensor:
