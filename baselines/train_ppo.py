@@ -49,6 +49,7 @@ from tqdm import tqdm
 from tac_maniskill.cli import EnvId, Method, check_choices, task_cli
 from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, check_env_id, check_handle_families, check_keypoints, check_method, env_factory
 from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy
+from tac_maniskill.rl.episode_measures import EpisodeBest
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
 from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
 from tac_maniskill.rl.ppo_diagnostics import UpdateDiagnostics
@@ -261,11 +262,14 @@ def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
 
     class Progress(BaseCallback):
         """tqdm bar, periodic checkpoints (with state.json), held-out evaluation, gradient
-        diagnostics per update (``diag/`` in TensorBoard), the observation statistics with
+        diagnostics per update (``diag/`` in TensorBoard), the best progress measures of each
+        training episode (``rollout/best_<measure>``, e.g. the closest the hand came to the door
+        handle and the furthest it turned it), the observation statistics with
         ``--obs-norm running``, and wall time by phase (``state.json`` ``timing``)."""
 
         def _on_training_start(self):
             self.pending: list[np.ndarray] = []  # raw observations of the current rollout
+            self.best = EpisodeBest(task(args.env_id).progress_measures, self.training_env.num_envs)
             self.bar = tqdm(total=total, initial=self.num_timesteps, desc=f"{args.env_id} {args.method} s{args.seed}", unit="step")
             self.next_ckpt = (self.num_timesteps // args.checkpoint_every + 1) * args.checkpoint_every
             self.next_eval = (self.num_timesteps // every + 1) * every
@@ -315,10 +319,14 @@ def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
             if args.obs_norm == "running":
                 self.pending.append(np.array(self.locals["new_obs"], dtype=np.float32))
             self.bar.update(self.training_env.num_envs)
-            for info in self.locals.get("infos", []):
+            infos = self.locals.get("infos", [])
+            for info in infos:
                 ep = info.get("episode")
                 if ep is not None:
                     self.logger.record_mean("rollout/success", float(info.get("success", False)))
+            for ended in self.best.update(infos, self.locals.get("dones", [False] * len(infos))):
+                for key, value in ended.items():
+                    self.logger.record_mean(f"rollout/{key}", value)
             if self.num_timesteps >= self.next_ckpt:
                 self.next_ckpt += args.checkpoint_every
                 self._timed("checkpoint_s", save_checkpoint, self.model, out, state)

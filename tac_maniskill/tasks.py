@@ -41,6 +41,11 @@ class Task:
     reinforce_stall_far: float = 0.0
     #: the paper's Table I: success on 15 held-out variations, (mean, std) over 5 seeds, per method
     paper: Mapping[str, tuple[float, float]] = field(default_factory=dict, hash=False)
+    #: the env's measures (``info`` keys, the dense reward's distance / angle terms) whose best
+    #: value over an episode shows progress its return hides (the return sums differences, so a
+    #: hand that reaches the handle and leaves it again scores nothing): name -> "min" or "max";
+    #: ``train_ppo`` logs them per episode as ``rollout/best_<name>``
+    progress_measures: Mapping[str, str] = field(default_factory=dict, hash=False)
 
 
 # Force gains: the arm is position controlled, and pressing on a rigid surface it measured about
@@ -77,21 +82,24 @@ REGISTRY: dict[str, Task] = {
              episode_policy_steps=120, priority_levels=1, ppo=PPOSettings(), budget=100_000,
              gains={"f_d": 40.0, "k_f": 1.5e-4},  # ~16 N on the box; the button needs < 7 N
              refresh="reset", default_gripper="closed", keypoint_names=("button_center", "button_rim"),
-             paper={"ee_space": (0.98, 0.01), "tac_manual": (1.0, 0.0), "tac_keypoints_axes": (1.0, 0.0)}),
+             paper={"ee_space": (0.98, 0.01), "tac_manual": (1.0, 0.0), "tac_keypoints_axes": (1.0, 0.0)},
+             progress_measures={"tcp_to_button": "min", "press_fraction": "max"}),
         Task("TAC-BlockTumble-v1", task="block_tumble", family="block", default_group="default",
              episode_policy_steps=120, priority_levels=2, ppo=PPOSettings(vf_coef=0.1), budget=500_000,
              gains={"f_d": 100.0, "k_f": 1.5e-4},  # 1.5 cm/step free; a 0.3 kg block tips at a few N
              refresh="policy_step", default_gripper="closed",
              keypoint_names=tuple(f"near_edge_{i}" for i in range(5)) + tuple(f"top_center_{i}" for i in range(5)),
              reinforce_stall_patience=40,
-             paper={"ee_space": (0.487, 0.26), "tac_manual": (0.96, 0.03), "tac_keypoints_axes": (0.932, 0.04)}),
+             paper={"ee_space": (0.487, 0.26), "tac_manual": (0.96, 0.03), "tac_keypoints_axes": (0.932, 0.04)},
+             progress_measures={"tcp_to_block": "min", "tumble_angle": "min"}),
         Task("TAC-DoorOpen-v1", task="door_open", family="door", default_group="simple",
              episode_policy_steps=240, priority_levels=2, ppo=PPOSettings(n_steps=240, ent_coef=0.01, n_minibatches=40),
              budget=1_000_000, gains={"f_d": 80.0, "k_f": 1.5e-4, "curl_speed": 0.015},  # 1.2 cm/step pull
              refresh="policy_step", default_gripper="open",
              keypoint_names=("handle_root", "handle_middle", "handle_end", "handle_top"),
              reinforce_stall_patience=40, reinforce_stall_far=0.10,
-             paper={"ee_space": (0.0, 0.0), "tac_manual": (0.97, 0.01), "tac_keypoints_axes": (0.94, 0.05)}),
+             paper={"ee_space": (0.0, 0.0), "tac_manual": (0.97, 0.01), "tac_keypoints_axes": (0.94, 0.05)},
+             progress_measures={"tcp_to_handle": "min", "handle_angle": "max", "door_angle": "max"}),
     )
 }
 

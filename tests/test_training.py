@@ -126,6 +126,13 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     out = train_ppo.main(small_args(tmp_path))
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and state["timesteps"] == 480
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tb = EventAccumulator(str(next((out / "tb").iterdir())), size_guidance={"scalars": 0})
+    tb.Reload()
+    closest = [e.value for e in tb.Scalars("rollout/best_tcp_to_button")]  # 4 episodes of 120 steps: the button's measures
+    pressed = [e.value for e in tb.Scalars("rollout/best_press_fraction")]
+    assert closest and all(0.0 <= d < 1.0 for d in closest) and pressed and all(p >= 0.0 for p in pressed)
     last = json.loads((out / "eval.json").read_text())[-1]
     assert last["env_steps"] == 480 and 0.0 <= last["success_rate_sampled"] <= 1.0  # --eval-sampled is on by default
     with pytest.raises(FileExistsError, match="finished run"):

@@ -1,0 +1,52 @@
+"""The best value of each of a task's progress measures over an episode, per env of a vector env.
+
+A dense reward made of differences (10·Δd, 10·Δθ, ...) sums, over an episode, to the change
+from its first to its last state: a policy that brings the hand to the door handle and then
+drifts away returns what one that never moved does. The best distance and angle an episode
+reached show that progress. :class:`EpisodeBest` keeps them from the per-step ``infos`` of an
+SB3 vector env (``tac_maniskill.tasks.Task.progress_measures`` names the measures and whether
+lower or higher is better) and hands each finished episode's values back.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+import numpy as np
+
+__all__ = ["EpisodeBest"]
+
+
+class EpisodeBest:
+    """Per env, the running min / max of ``measures`` (``{info key: "min" | "max"}``) since its
+    episode began."""
+
+    def __init__(self, measures: Mapping[str, str], num_envs: int):
+        bad = {k: v for k, v in measures.items() if v not in ("min", "max")}
+        if bad:
+            raise ValueError(f"progress measures {bad}: each is 'min' or 'max'")
+        if num_envs < 1:
+            raise ValueError(f"num_envs={num_envs}: must be >= 1")
+        self.measures = dict(measures)
+        self._best: list[dict[str, float]] = [{} for _ in range(num_envs)]
+
+    def update(self, infos: Sequence[dict], dones: Sequence[bool]) -> list[dict[str, float]]:
+        """Fold one vector-env step in (``infos`` and ``dones`` per env, as SB3 passes them to a
+        callback). Returns the best values of the episodes that ended at this step, one dict
+        per ended episode (``best_<name>``: value); an env's tracking then starts over."""
+        if len(infos) != len(self._best) or len(dones) != len(self._best):
+            raise ValueError(f"{len(infos)} infos and {len(dones)} dones for {len(self._best)} envs")
+        ended = []
+        for i, (info, done) in enumerate(zip(infos, dones)):
+            best = self._best[i]
+            for name, mode in self.measures.items():
+                if name not in info:
+                    continue
+                value = float(np.asarray(info[name]).reshape(-1)[0])
+                old = best.get(name)
+                best[name] = value if old is None else (min(old, value) if mode == "min" else max(old, value))
+            if done:
+                if best:
+                    ended.append({f"best_{k}": v for k, v in best.items()})
+                self._best[i] = {}
+        return ended
