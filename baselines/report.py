@@ -126,23 +126,53 @@ def unfinished_runs(run_dirs: list[Path]) -> list[dict]:
             evals = json.loads((folder / "eval.json").read_text()) if (folder / "eval.json").exists() else state.get("evals", [])
             rows.append({"env_id": folder.parts[-3], "exp_name": config.get("exp_name") or folder.parts[-2], "seed": folder.name,
                          "steps": int(state.get("timesteps", 0)), "total_steps": config.get("total_steps"),
-                         "last_eval": evals[-1] if evals else None, "folder": str(folder)})
+                         "last_eval": evals[-1] if evals else None, "folder": str(folder),
+                         "training": latest_training_episodes(folder / "tb")})
     return rows
+
+
+def latest_training_episodes(tb_dir: Path) -> dict | None:
+    """What a run's training episodes did at its latest logged update, from its TensorBoard log:
+    ``{"env_steps", "success", "best": {measure: value}}`` (``rollout/success`` and
+    ``rollout/best_<measure>``, :mod:`tac_maniskill.rl.episode_measures`); None without a log."""
+    files = sorted(Path(tb_dir).glob("**/events.out.tfevents*"))
+    if not files:
+        return None
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    latest: dict[str, tuple[int, float]] = {}
+    for f in files:  # a resumed run appends new event files: the latest step of each tag wins
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags()["scalars"]:
+            if tag == "rollout/success" or tag.startswith("rollout/best_"):
+                last = acc.Scalars(tag)[-1]
+                if tag not in latest or last.step >= latest[tag][0]:
+                    latest[tag] = (last.step, last.value)
+    if "rollout/success" not in latest:
+        return None
+    step = latest["rollout/success"][0]
+    best = {t.removeprefix("rollout/best_"): v for t, (st, v) in sorted(latest.items()) if t.startswith("rollout/best_") and st == step}
+    return {"env_steps": step, "success": latest["rollout/success"][1], "best": best}
 
 
 def progress_table(rows: list[dict]) -> str:
     """``in_progress.md``: one line per unfinished run."""
     lines = ["Unfinished runs (not in the results tables until they finish; steps: the last checkpoint's):", "",
-             "| task | exp name | seed | policy steps / budget | latest held-out evaluation: steps, greedy / sampled |",
-             "|---|---|---|---|---|"]
+             "| task | exp name | seed | policy steps / budget | latest held-out evaluation: steps, greedy / sampled "
+             "| training episodes at the latest update: success; best of each progress measure (m, rad) |",
+             "|---|---|---|---|---|---|"]
     for r in rows:
         e = r["last_eval"]
         sampled = f" / {e['success_rate_sampled']:.3f}" if e and "success_rate_sampled" in e else ""
         last = f"{_steps(e['env_steps'])}: {e['success_rate']:.3f}{sampled}" if e else "none yet"
         budget = _steps(r["total_steps"]) if r["total_steps"] else "?"
-        lines.append(f"| {r['env_id']} | {r['exp_name']} | {r['seed']} | {_steps(r['steps'])} / {budget} | {last} |")
+        t = r.get("training")
+        training = "–" if t is None else (f"{_steps(t['env_steps'])}: {t['success']:.2f}"
+                                          + "".join(f"; {k} {v:.3f}" for k, v in t["best"].items()))
+        lines.append(f"| {r['env_id']} | {r['exp_name']} | {r['seed']} | {_steps(r['steps'])} / {budget} | {last} | {training} |")
     if not rows:
-        lines.append("| – | none | – | – | – |")
+        lines.append("| – | none | – | – | – | – |")
     return "\n".join(lines) + "\n"
 
 

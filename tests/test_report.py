@@ -159,11 +159,20 @@ def test_unfinished_runs_are_listed_in_progress_and_kept_out_of_the_results(tmp_
     fresh = runs / "TAC-DoorOpen-v1" / "tac_manual" / "seed0"
     fresh.mkdir(parents=True)
     (fresh / "state.json").write_text(json.dumps({"finished": False, "timesteps": 10_000, "config": {"total_steps": 1_000_000}}))
+    from torch.utils.tensorboard import SummaryWriter
+
+    for log, points in (("ppo_0", [(4_800, 0.0, 0.2, 0.4), (9_600, 0.05, 0.1, 1.3)]), ("ppo_1", [(14_400, 0.1, 0.05, 1.4)])):
+        with SummaryWriter(str(fresh / "tb" / log)) as w:  # a resumed run writes a second log
+            for step, success, dist, angle in points:
+                w.add_scalar("rollout/success", success, step)
+                w.add_scalar("rollout/best_tcp_to_handle", dist, step)
+                w.add_scalar("rollout/best_handle_angle", angle, step)
+                w.add_scalar("rollout/ep_rew_mean", -46.0, step)
     summary = report.main(report.Args(run_dir=[runs], out=tmp_path / "out", sampled_dir=None, clone_dir=None, random_dir=None,
                                       keep_committed=False))
     assert "tac_keypoints_axes" not in summary["TAC-BlockTumble-v1"] and "TAC-DoorOpen-v1" not in summary
     text = (tmp_path / "out" / "in_progress.md").read_text()
-    assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | seed1 | 130k / 500k | 100k: 0.733 / 0.800 |" in text
-    assert "| TAC-DoorOpen-v1 | tac_manual | seed0 | 10k / 1000k | none yet |" in text
+    assert "| TAC-DoorOpen-v1 | tac_manual | seed0 | 10k / 1000k | none yet | 14k: 0.10; handle_angle 1.400; tcp_to_handle 0.050 |" in text
+    assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | seed1 | 130k / 500k | 100k: 0.733 / 0.800 | – |" in text
     assert "| TAC-BlockTumble-v1 | tac_manual |" not in text  # finished: in the results, not here
     assert "_discarded" not in text
