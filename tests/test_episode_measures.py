@@ -43,3 +43,16 @@ def test_every_tasks_progress_measures_are_in_its_info(env_id):
     *_, info = env.step(torch.zeros(7))
     assert set(measures) <= set(info), f"{sorted(set(measures) - set(info))} not in {env_id}'s info"
     env.close()
+
+
+def test_evaluation_results_carry_each_episodes_best_measures():
+    import evaluate_random
+
+    res = evaluate_random.evaluate_random("TAC-ButtonPress-v1", "tac_manual", variations=1)
+    best = res["results"][0]["best"]
+    assert set(best) == {"tcp_to_button", "press_fraction"}
+    assert 0.0 <= best["tcp_to_button"] < 1.0
+    from tac_maniskill.envs.button_press import PRESS_FRACTION
+
+    # a random TAC policy presses the button by chance (the random floor is 1.0 there): the press got past success
+    assert res["results"][0]["success"] and best["press_fraction"] >= PRESS_FRACTION

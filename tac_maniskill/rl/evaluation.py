@@ -2,22 +2,28 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import gymnasium as gym
 import numpy as np
 
 from tac_maniskill.rl.envs import make_policy_env
+from tac_maniskill.rl.episode_measures import EpisodeBest
+from tac_maniskill.tasks import task
 
 
-def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = True, on_step: Callable[[], None] | None = None) -> dict:
+def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = True, on_step: Callable[[], None] | None = None,
+                       progress_measures: Mapping[str, str] | None = None) -> dict:
     """One episode of an SB3 ``model`` in a :func:`make_policy_env` env: ``{"return", "success",
-    "steps"}`` (policy steps; success if the task succeeded at any step). ``on_step`` is called
-    after the reset and after every step (e.g. to record a video frame)."""
+    "steps"}`` (policy steps; success if the task succeeded at any step), and with
+    ``progress_measures`` (a task's ``Task.progress_measures``) ``"best"``: the best value of each
+    over the episode (:class:`~tac_maniskill.rl.episode_measures.EpisodeBest`). ``on_step`` is
+    called after the reset and after every step (e.g. to record a video frame)."""
     obs, _ = env.reset(seed=seed)
     if on_step is not None:
         on_step()
-    done, steps, ret, success = False, 0, 0.0, False
+    best = EpisodeBest(progress_measures, 1) if progress_measures else None
+    done, steps, ret, success, ended = False, 0, 0.0, False, []
     while not done:
         action, _ = model.predict(obs, deterministic=deterministic)
         obs, reward, terminated, truncated, info = env.step(action)
@@ -25,9 +31,14 @@ def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = Tru
         ret += float(reward)
         success = success or bool(np.asarray(info.get("success", False)).item())
         done = bool(terminated or truncated)
+        if best is not None:
+            ended = best.update([info], [done])
         if on_step is not None:
             on_step()
-    return {"return": ret, "success": success, "steps": steps}
+    out = {"return": ret, "success": success, "steps": steps}
+    if best is not None:
+        out["best"] = {k.removeprefix("best_"): round(v, 4) for k, v in (ended[0] if ended else {}).items()}
+    return out
 
 
 class EvalEnvs:
@@ -59,7 +70,8 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
                     deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
                     video_path=None, progress: bool = False, priority_levels: int | None = None,
                     envs: EvalEnvs | None = None) -> dict:
-    """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return}]}``.
+    """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return,
+    best}]}`` (``best``: the episode's best progress measures, :func:`run_policy_episode`).
     ``envs``: keep the envs there for the next call (default: build each and close it after its episode)."""
     import imageio
     from tqdm import tqdm
@@ -73,10 +85,12 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
                       render_mode="rgb_array" if record else None, handle_family=handle_family)
         env = envs.get(**kwargs) if envs is not None and not record else make_policy_env(**kwargs)
         r = run_policy_episode(env, model, seed + 1000 * e + v, deterministic,
-                               on_step=(lambda env=env: frames.append(np.asarray(env.render()))) if record else None)
+                               on_step=(lambda env=env: frames.append(np.asarray(env.render()))) if record else None,
+                               progress_measures=task(env_id).progress_measures)
         if envs is None or record:
             env.close()
-        results.append({"variation": int(v), "episode": e, "success": r["success"], "steps": r["steps"], "return": round(r["return"], 3)})
+        results.append({"variation": int(v), "episode": e, "success": r["success"], "steps": r["steps"], "return": round(r["return"], 3),
+                        "best": r["best"]})
     if video_path is not None and frames:
         imageio.mimsave(video_path, [f[0] if f.ndim == 4 else f for f in frames], fps=10)
     return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
