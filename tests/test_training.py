@@ -74,6 +74,11 @@ def test_batched_sim_path_trains(tmp_path, monkeypatch):
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and state["timesteps"] == 480 and state["config"]["sim_backend"] == "physx_cuda"
     assert (out / "final.zip").exists() and 0.0 <= state["evals"][-1]["success_rate"] <= 1.0
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    tb = EventAccumulator(str(next((out / "tb").iterdir())), size_guidance={"scalars": 0})
+    tb.Reload()
+    assert {"rollout/best_tcp_to_button", "rollout/best_press_fraction"} <= set(tb.Tags()["scalars"])  # the batched infos carry them
 
 
 def test_default_update_is_the_papers_on_any_number_of_processes(tmp_path):

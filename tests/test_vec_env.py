@@ -42,7 +42,8 @@ class CountingEnv(gym.Env):
     def step(self, action):
         self.t += 1
         term = self.t >= self.lengths
-        return self._obs(), torch.as_tensor(action, dtype=torch.float32).reshape(-1), term, torch.zeros_like(term), {"success": term.clone()}
+        return (self._obs(), torch.as_tensor(action, dtype=torch.float32).reshape(-1), term, torch.zeros_like(term),
+                {"success": term.clone(), "progress": self.t.float() / self.lengths})
 
 
 def test_hold_sums_rewards_and_freezes_finished_envs():
@@ -80,6 +81,13 @@ def test_vec_env_resets_finished_envs_and_reports_their_episodes():
     assert episodes[1] == [(5, {"r": 2.5, "l": 5}), (10, {"r": 2.5, "l": 5})]
     assert episodes[2] == [(8, {"r": 4.0, "l": 8})]
     assert [0] in base.resets and [1] in base.resets and [0, 1, 2] == base.resets[0]  # partial resets only of finished envs
+    assert "progress" not in infos[0]  # not asked for
+
+    keyed = BatchedVecEnv(HoldAction(CountingEnv((2, 4)), hold_steps=1), info_keys=("progress", "absent"))
+    keyed.reset()
+    keyed.step_async(np.zeros((2, 1), dtype=np.float32))
+    _, _, _, infos = keyed.step_wait()
+    assert [i["progress"] for i in infos] == [0.5, 0.25] and all("absent" not in i for i in infos)
     with pytest.raises(ValueError, match="Box"):
         env = CountingEnv()
         env.single_observation_space = gym.spaces.Dict({"a": env.single_observation_space})

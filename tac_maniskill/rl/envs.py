@@ -21,7 +21,7 @@ import gymnasium as gym
 import numpy as np
 
 from tac_maniskill.rl.hold import HoldAction
-from tac_maniskill.tasks import ENV_IDS, REGISTRY
+from tac_maniskill.tasks import ENV_IDS, REGISTRY, task
 
 METHODS = ("ee_space", "tac_manual", "tac_keypoints", "tac_keypoints_axes")
 #: per-task views of the registry (:mod:`tac_maniskill.tasks`)
@@ -196,7 +196,7 @@ def make_batched_vec_env(
     kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
     env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
     env = HoldAction(env, hold_steps) if method == "ee_space" else _tac_env(env, env_id, method, keypoints, priority_levels, hold_steps)
-    return VecMonitor(BatchedVecEnv(env), info_keywords=("success",))
+    return VecMonitor(BatchedVecEnv(env, info_keys=tuple(task(env_id).progress_measures)), info_keywords=("success",))
 
 
 def env_factory(**kwargs) -> Callable[[], gym.Env]:

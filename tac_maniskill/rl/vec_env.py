@@ -33,15 +33,18 @@ def _numpy(x: Any) -> np.ndarray:
 class BatchedVecEnv(VecEnv):
     """SB3 VecEnv over one batched env (see the module docstring). Actions are numpy arrays of
     ``(num_envs, *single_action_space.shape)``; observations come back as float32 numpy arrays
-    of ``(num_envs, *single_observation_space.shape)``."""
+    of ``(num_envs, *single_observation_space.shape)``. Each env's info holds ``success`` and, per
+    name in ``info_keys`` that the batched info has, that env's value as a float (e.g. a task's
+    progress measures, which the training callback logs per episode)."""
 
-    def __init__(self, env: gym.Env):
+    def __init__(self, env: gym.Env, info_keys: tuple[str, ...] = ()):
         num_envs = int(env.get_wrapper_attr("num_envs"))
         obs_space = env.get_wrapper_attr("single_observation_space")
         if not isinstance(obs_space, gym.spaces.Box):
             raise ValueError(f"BatchedVecEnv needs flat (Box) observations, e.g. obs_mode='state'; got {obs_space}")
         super().__init__(num_envs, obs_space, env.get_wrapper_attr("single_action_space"))
         self.env = env
+        self.info_keys = tuple(info_keys)
         self._seed: int | None = None
         self._actions: np.ndarray | None = None
 
@@ -74,6 +77,11 @@ class BatchedVecEnv(VecEnv):
         done = term | trunc
         success = _numpy(info["success"]).astype(bool).reshape(self.num_envs) if "success" in info else np.zeros(self.num_envs, bool)
         infos: list[dict] = [{"success": bool(success[i])} for i in range(self.num_envs)]
+        for key in self.info_keys:
+            if key in info:
+                values = _numpy(info[key]).astype(np.float64).reshape(self.num_envs)
+                for i in range(self.num_envs):
+                    infos[i][key] = float(values[i])
         if done.any():
             rows = np.flatnonzero(done)
             for i in rows:
