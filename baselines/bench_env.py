@@ -9,7 +9,9 @@ switch to (:mod:`tac_maniskill.envs.ee_pose_cache`, the same simulation bit for 
 ``maniskill_controller_steps_per_s`` gives that rate and ``cache_speedup`` the task's rate over it.
 The door is stepped a third way, with its latch run through the batched tensor path instead of
 the CPU one (the same simulation bit for bit, ``tests/test_tasks.py``): ``batched_latch_steps_per_s``
-and ``latch_speedup``.
+and ``latch_speedup``. And each task once more with its TCP and root link poses read from the
+simulator at every read instead of once per physics state (:mod:`tac_maniskill.envs.link_pose_cache`,
+bit for bit the same): ``uncached_links_steps_per_s`` and ``link_cache_speedup``.
 
     python baselines/bench_env.py --out results/bench_env.json
 """
@@ -31,10 +33,19 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401
 from tac_maniskill.envs.ee_pose_cache import uncache_ee_pose_at_base
+from tac_maniskill.envs.link_pose_cache import uncache_link_poses
 from tac_maniskill.tasks import ENV_IDS as TASK_IDS
 REFERENCE_ID = "PushCube-v1"
 UNCACHED = ":maniskill_controller"  # suffix of the task envs stepped with ManiSkill's own arm controller
 BATCHED_LATCH = "TAC-DoorOpen-v1:batched_latch"  # the door with its latch on the batched (GPU-sim) path
+UNCACHED_LINKS = ":uncached_links"  # suffix of the task envs whose TCP and root poses are read at every read
+
+
+def _uncached_links(env) -> None:
+    """Read the TCP and root poses from the simulator at every read (after every reset: a reset
+    that rebuilds the scene builds a new agent, which the task caches again)."""
+    agent = env.unwrapped.agent
+    uncache_link_poses((agent.tcp, agent.robot.root))
 
 
 def _maniskill_arm(env) -> None:
@@ -56,6 +67,7 @@ def main(args: Args) -> dict:
         raise ValueError(f"rounds={args.rounds} and steps_per_round={args.steps_per_round} must be >= 1")
     envs = {i: gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in (REFERENCE_ID, *TASK_IDS)}
     envs |= {f"{i}{UNCACHED}": gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in TASK_IDS}
+    envs |= {f"{i}{UNCACHED_LINKS}": gym.make(i, obs_mode="state", control_mode="pd_ee_delta_pose") for i in TASK_IDS}
     envs[BATCHED_LATCH] = gym.make("TAC-DoorOpen-v1", obs_mode="state", control_mode="pd_ee_delta_pose")
     door = envs[BATCHED_LATCH].unwrapped
     door._hold_latch_cpu = door._hold_latch_batched
@@ -67,6 +79,8 @@ def main(args: Args) -> dict:
         env.reset(seed=args.seed)
         if env_id.endswith(UNCACHED):
             _maniskill_arm(env)
+        if env_id.endswith(UNCACHED_LINKS):
+            _uncached_links(env)
         env.step(torch.zeros(7))  # warm-up
     for _ in tqdm(range(args.rounds), desc="rounds"):
         for env_id, env in envs.items():
@@ -75,6 +89,8 @@ def main(args: Args) -> dict:
             resets[env_id].append(time.perf_counter() - t0)
             if env_id.endswith(UNCACHED):
                 _maniskill_arm(env)
+            if env_id.endswith(UNCACHED_LINKS):
+                _uncached_links(env)
             actions = torch.as_tensor(rng.uniform(-0.3, 0.3, size=(args.steps_per_round, 7)), dtype=torch.float32)
             t0 = time.perf_counter()
             for a in actions:
@@ -94,12 +110,16 @@ def main(args: Args) -> dict:
         if env_id in TASK_IDS:
             plain = statistics.median(rates[f"{env_id}{UNCACHED}"])
             result[env_id] |= {"maniskill_controller_steps_per_s": round(plain, 1), "cache_speedup": round(rate / plain, 3)}
+            uncached = statistics.median(rates[f"{env_id}{UNCACHED_LINKS}"])
+            result[env_id] |= {"uncached_links_steps_per_s": round(uncached, 1), "link_cache_speedup": round(rate / uncached, 3)}
         if env_id == BATCHED_LATCH.split(":")[0]:
             batched = statistics.median(rates[BATCHED_LATCH])
             result[env_id] |= {"batched_latch_steps_per_s": round(batched, 1), "latch_speedup": round(rate / batched, 3)}
     print(f"{'env id':24s} {'steps/s':>9s} {'ratio':>7s} {'reset s':>8s} {'ManiSkill arm':>14s} {'speedup':>8s}")
     for env_id, r in result.items():
         extra = f" {r['maniskill_controller_steps_per_s']:14.1f} {r['cache_speedup']:8.3f}" if "cache_speedup" in r else ""
+        if "link_cache_speedup" in r:
+            extra += f"   uncached links {r['uncached_links_steps_per_s']:.1f} ({r['link_cache_speedup']:.3f})"
         if "latch_speedup" in r:
             extra += f"   batched latch {r['batched_latch_steps_per_s']:.1f} steps/s (latch speedup {r['latch_speedup']:.3f})"
         print(f"{env_id:24s} {r['steps_per_s']:9.1f} {r['ratio']:7.3f} {r['reset_s']:8.4f}{extra}")

@@ -59,3 +59,6 @@ def test_bench_env_reports_the_cache_speedup(tmp_path):
     door = out["TAC-DoorOpen-v1"]
     assert door["batched_latch_steps_per_s"] > 0 and door["latch_speedup"] == pytest.approx(door["steps_per_s"] / door["batched_latch_steps_per_s"], rel=0.01)
     assert "latch_speedup" not in out["TAC-BlockTumble-v1"] and "TAC-DoorOpen-v1:batched_latch" not in out
+    for env_id in ("TAC-ButtonPress-v1", "TAC-BlockTumble-v1", "TAC-DoorOpen-v1"):
+        r = out[env_id]
+        assert r["uncached_links_steps_per_s"] > 0 and r["link_cache_speedup"] == pytest.approx(r["steps_per_s"] / r["uncached_links_steps_per_s"], rel=0.01)

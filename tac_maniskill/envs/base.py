@@ -36,6 +36,7 @@ from tac_maniskill import assets
 from tac_maniskill.assets.shapes import ObjectGeometry
 from tac_maniskill.assets.variations import SPLITS, load_variations
 from tac_maniskill.envs.ee_pose_cache import cache_ee_pose_at_base
+from tac_maniskill.envs.link_pose_cache import cache_link_poses
 
 #: The module gymnasium imports for an id ``"tac_maniskill:<id>"`` (``gym.make`` then finds the task).
 ID_PREFIX = "tac_maniskill:"
@@ -126,6 +127,7 @@ class TACBaseEnv(BaseEnv):
     def _load_agent(self, options: dict):
         super()._load_agent(options, ROBOT_BASE_POSE)
         cache_ee_pose_at_base(self.agent)  # the same simulation, ~half the arm controller's CPU time
+        cache_link_poses(self, (self.agent.tcp, self.agent.robot.root))  # one read of each per physics state
 
     def _load_scene(self, options: dict):
         self.table_scene = TableSceneBuilder(self, robot_init_qpos_noise=self.robot_init_qpos_noise)
@@ -211,6 +213,7 @@ class TACBaseEnv(BaseEnv):
 
     # ------------------------------------------------------------------ episode
     def _initialize_episode(self, env_idx: torch.Tensor, options: dict):
+        self._state_changed()  # the robot and objects move below: nothing read before is current
         with torch.device(self.device):
             self.table_scene.initialize(env_idx)
             if self.ROBOT_REST_QPOS is not None:
