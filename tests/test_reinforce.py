@@ -184,8 +184,13 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     assert (tmp_path / "report" / "curves_TAC-BlockTumble-v1.png").stat().st_size > 1000
 
 
-def test_stop_at_ends_an_invocation_resumably(tmp_path, single_keypoint_policy):
-    kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=tmp_path, episodes_per_iteration=2,
+def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path, single_keypoint_policy):
+    import shutil
+
+    import run_archive
+
+    runs, store = tmp_path / "runs", tmp_path / "store"
+    kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=runs / "reinforce_frozen", episodes_per_iteration=2,
               eval_every=10, eval_variations=1, threads=1, workers=0, iterations=3, checkpoint_every=5)
     for bad in (0, 4):
         with pytest.raises(ValueError, match=f"stop_at={bad}: allowed an iteration in \\[1, iterations=3\\]"):
@@ -193,40 +198,27 @@ def test_stop_at_ends_an_invocation_resumably(tmp_path, single_keypoint_policy):
     out = T.main(T.Args(stop_at=1, **kw))
     state = json.loads((out / "state.json").read_text())
     assert state["iteration"] == 1 and not state["finished"] and not (out / "final.pt").exists()
-    assert torch.load(out / "checkpoints" / "latest.pt", weights_only=False)["iteration"] == 1  # checkpointed at the stop
+    full = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    assert full["iteration"] == 1  # checkpointed at the stop
     T.main(T.Args(stop_at=1, resume=True, **kw))  # already there: nothing runs
     assert json.loads((out / "state.json").read_text())["iteration"] == 1
-    T.main(T.Args(stop_at=2, resume=True, **kw))
-    state = json.loads((out / "state.json").read_text())
-    assert [h["iteration"] for h in state["history"]] == [1, 2] and not state["finished"]
 
-
-def test_a_stopped_run_survives_a_fresh_clone_through_the_run_archive(tmp_path, single_keypoint_policy):
-    import run_archive
-
-    runs, store = tmp_path / "runs", tmp_path / "store"
-    kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=runs / "reinforce_frozen", episodes_per_iteration=2,
-              eval_every=10, eval_variations=1, threads=1, workers=0, iterations=2, checkpoint_every=5)
-    out = T.main(T.Args(stop_at=1, **kw))
-    full = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
+    # the run carried to a fresh clone: saved as its half-width copy, runs/ deleted, restored
     rel = out.relative_to(runs)
     assert run_archive.save(runs, store)["saved"] == [f"{rel} at 1"]
-    carried = store / rel / "checkpoints" / "latest.carry.pt"
-    assert carried.stat().st_size <= run_archive.MAX_FILE_BYTES < (out / "checkpoints" / "latest.pt").stat().st_size
+    assert (store / rel / "checkpoints" / "latest.carry.pt").stat().st_size <= run_archive.MAX_FILE_BYTES
+    assert run_archive.MAX_FILE_BYTES < (out / "checkpoints" / "latest.pt").stat().st_size
     assert not (store / rel / "checkpoints" / "latest.pt").exists()
-
-    import shutil
-
-    shutil.rmtree(runs)  # a fresh clone
+    shutil.rmtree(runs)
     assert run_archive.restore(store, runs)["restored"] == [f"{rel} at 1"]
     back = torch.load(out / "checkpoints" / "latest.pt", weights_only=False)
     assert back["iteration"] == 1 and back["sched"] == full["sched"] and back["baseline"] == full["baseline"]
     for k, v in full["net"].items():
         assert back["net"][k].dtype == v.dtype and torch.allclose(back["net"][k], v, rtol=1e-3, atol=1e-5), k
     assert all(float(back["opt"]["state"][i]["step"]) == float(s["step"]) for i, s in full["opt"]["state"].items())
-    T.main(T.Args(resume=True, **kw))
+    T.main(T.Args(stop_at=2, resume=True, **kw))
     state = json.loads((out / "state.json").read_text())
-    assert state["finished"] and [h["iteration"] for h in state["history"]] == [1, 2]
+    assert [h["iteration"] for h in state["history"]] == [1, 2] and not state["finished"]
 
 
 def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():
