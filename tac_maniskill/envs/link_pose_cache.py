@@ -57,7 +57,7 @@ def cache_link_poses(env, links: Iterable[Link]) -> bool:
             link.__class__ = StateCachedPoseLink
             switched = True
         if isinstance(link, StateCachedPoseLink):
-            link._state_version_of = lambda ref=ref: ref()._state_version
+            link._state_version_of = lambda ref=ref: getattr(ref(), "_state_version", None)  # None: the env is gone, no caching
             link._pose_cache = None
     return switched
 
