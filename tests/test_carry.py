@@ -33,6 +33,8 @@ def test_compact_round_trip_keeps_dtypes_counts_and_the_schedule(tmp_path):
     assert narrowed["__carried_tensor__"].dtype == torch.float16 and narrowed["dtype"] == "float32"
     assert compact["checkpoint"]["opt"]["state"][0]["exp_avg_sq"]["__carried_tensor__"].dtype == torch.bfloat16
     assert (tmp_path / "latest.carry.pt").stat().st_size < 0.6 * full.stat().st_size
+    write_compact(full, tmp_path / "again.carry.pt")  # the same checkpoint, the same bytes (no new blob per save)
+    assert (tmp_path / "again.carry.pt").read_bytes() == (tmp_path / "latest.carry.pt").read_bytes()
 
     read_compact(tmp_path / "latest.carry.pt", tmp_path / "back.pt")
     back = torch.load(tmp_path / "back.pt", weights_only=False)

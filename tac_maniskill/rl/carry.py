@@ -14,6 +14,7 @@ continues from weights and moments within that rounding of the ones it was saved
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -76,19 +77,24 @@ def expand_checkpoint(compact: dict) -> dict:
     return {k: _walk(v, widen) for k, v in compact["checkpoint"].items()}
 
 
-def write_compact(src: Path, dest: Path) -> None:
-    """Write the compact copy of the checkpoint file ``src`` to ``dest`` (atomically)."""
-    ckpt, dest = torch.load(src, map_location="cpu", weights_only=False), Path(dest)
+def _save_atomically(obj, dest: Path) -> None:
+    # through a buffer: torch.save names the archive inside a file after the file, so writing to a
+    # per-process temp file would give the same checkpoint different bytes (a new blob in git on
+    # every save); in a buffer the archive is always "archive"
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")  # two lanes restoring at once write apart
-    torch.save(compact_checkpoint(ckpt), tmp)
+    tmp.write_bytes(buffer.getvalue())
     tmp.replace(dest)
+
+
+def write_compact(src: Path, dest: Path) -> None:
+    """Write the compact copy of the checkpoint file ``src`` to ``dest`` (atomically; the same
+    checkpoint gives the same bytes)."""
+    _save_atomically(compact_checkpoint(torch.load(src, map_location="cpu", weights_only=False)), Path(dest))
 
 
 def read_compact(src: Path, dest: Path) -> None:
     """Write the full checkpoint of the compact file ``src`` to ``dest`` (atomically)."""
-    ckpt, dest = expand_checkpoint(torch.load(src, map_location="cpu", weights_only=False)), Path(dest)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = dest.with_name(f".{dest.name}.{os.getpid()}.tmp")  # two lanes restoring at once write apart
-    torch.save(ckpt, tmp)
-    tmp.replace(dest)
+    _save_atomically(expand_checkpoint(torch.load(src, map_location="cpu", weights_only=False)), Path(dest))
