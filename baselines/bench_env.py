@@ -41,17 +41,15 @@ BATCHED_LATCH = "TAC-DoorOpen-v1:batched_latch"  # the door with its latch on th
 UNCACHED_LINKS = ":uncached_links"  # suffix of the task envs whose TCP and root poses are read at every read
 
 
-def _uncached_links(env) -> None:
-    """Read the TCP and root poses from the simulator at every read (after every reset: a reset
-    that rebuilds the scene builds a new agent, which the task caches again)."""
+def _undo_cache(env_id: str, env) -> None:
+    """After every reset, take a comparison variant's env back to ManiSkill's way: its own arm
+    controller, or TCP and root poses read at every read (a reset that rebuilds the scene builds a
+    new agent, which the task caches again)."""
     agent = env.unwrapped.agent
-    uncache_link_poses((agent.tcp, agent.robot.root))
-
-
-def _maniskill_arm(env) -> None:
-    """Put ManiSkill's ``PDEEPoseController`` back on the env's arm (after every reset: a reset
-    that rebuilds the scene builds a new agent, which the task switches again)."""
-    uncache_ee_pose_at_base(env.unwrapped.agent)
+    if env_id.endswith(UNCACHED):
+        uncache_ee_pose_at_base(agent)
+    elif env_id.endswith(UNCACHED_LINKS):
+        uncache_link_poses((agent.tcp, agent.robot.root))
 
 
 @dataclass
@@ -77,20 +75,14 @@ def main(args: Args) -> dict:
     resets: dict[str, list[float]] = {i: [] for i in ids}
     for env_id, env in envs.items():
         env.reset(seed=args.seed)
-        if env_id.endswith(UNCACHED):
-            _maniskill_arm(env)
-        if env_id.endswith(UNCACHED_LINKS):
-            _uncached_links(env)
+        _undo_cache(env_id, env)
         env.step(torch.zeros(7))  # warm-up
     for _ in tqdm(range(args.rounds), desc="rounds"):
         for env_id, env in envs.items():
             t0 = time.perf_counter()
             env.reset()
             resets[env_id].append(time.perf_counter() - t0)
-            if env_id.endswith(UNCACHED):
-                _maniskill_arm(env)
-            if env_id.endswith(UNCACHED_LINKS):
-                _uncached_links(env)
+            _undo_cache(env_id, env)
             actions = torch.as_tensor(rng.uniform(-0.3, 0.3, size=(args.steps_per_round, 7)), dtype=torch.float32)
             t0 = time.perf_counter()
             for a in actions:

@@ -17,11 +17,13 @@ the tasks do that whenever they load their agent on the CPU simulator.
 
 from __future__ import annotations
 
+from typing import Iterable
+
 import torch
 from mani_skill.agents.controllers.pd_ee_pose import PDEEPoseController
 from mani_skill.utils.structs import Pose
 
-__all__ = ["CachedEEPoseController", "cache_ee_pose_at_base", "uncache_ee_pose_at_base"]
+__all__ = ["CachedEEPoseController", "cache_ee_pose_at_base", "uncache_ee_pose_at_base", "switch_class"]
 
 
 class CachedEEPoseController(PDEEPoseController):
@@ -62,12 +64,17 @@ def uncache_ee_pose_at_base(agent) -> bool:
     return _switch(agent, CachedEEPoseController, PDEEPoseController)
 
 
-def _switch(agent, old: type, new: type) -> bool:
-    controller = agent.controller
-    parts = controller.controllers.values() if hasattr(controller, "controllers") else [controller]
+def switch_class(objects: Iterable, old: type, new: type) -> bool:
+    """Make every object of exactly type ``old`` an instance of ``new`` (a subclass or base of it
+    with the same layout, so its state carries over); True if any was switched."""
     switched = False
-    for part in parts:
-        if type(part) is old:
-            part.__class__ = new
+    for obj in objects:
+        if type(obj) is old:
+            obj.__class__ = new
             switched = True
     return switched
+
+
+def _switch(agent, old: type, new: type) -> bool:
+    controller = agent.controller
+    return switch_class(controller.controllers.values() if hasattr(controller, "controllers") else [controller], old, new)

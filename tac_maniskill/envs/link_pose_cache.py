@@ -19,6 +19,8 @@ from typing import Callable, Iterable
 
 from mani_skill.utils.structs import Link, Pose
 
+from tac_maniskill.envs.ee_pose_cache import switch_class
+
 __all__ = ["StateCachedPoseLink", "cache_link_poses", "uncache_link_poses"]
 
 
@@ -50,12 +52,10 @@ def cache_link_poses(env, links: Iterable[Link]) -> bool:
     GPU simulator reads poses from a batched buffer, which is cheap, and is left as it is."""
     if env.gpu_sim_enabled:
         return False
+    links = tuple(links)
+    switched = switch_class(links, Link, StateCachedPoseLink)
     ref = weakref.ref(env)
-    switched = False
     for link in links:
-        if type(link) is Link:
-            link.__class__ = StateCachedPoseLink
-            switched = True
         if isinstance(link, StateCachedPoseLink):
             link._state_version_of = lambda ref=ref: getattr(ref(), "_state_version", None)  # None: the env is gone, no caching
             link._pose_cache = None
@@ -64,9 +64,4 @@ def cache_link_poses(env, links: Iterable[Link]) -> bool:
 
 def uncache_link_poses(links: Iterable[Link]) -> bool:
     """Put ManiSkill's ``Link`` back (benchmarks and tests compare the two); True if any was."""
-    switched = False
-    for link in links:
-        if type(link) is StateCachedPoseLink:
-            link.__class__ = Link
-            switched = True
-    return switched
+    return switch_class(links, StateCachedPoseLink, Link)
