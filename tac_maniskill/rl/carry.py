@@ -36,7 +36,7 @@ def _narrow(t: torch.Tensor, weights: bool):
     # count bfloat16 would round past 256
     if not t.is_floating_point() or t.dtype in (torch.float16, torch.bfloat16) or t.numel() < MIN_NARROWED:
         return t
-    use_fp16 = weights and bool(torch.isfinite(t).all()) and (t.numel() == 0 or float(t.abs().max()) <= _FLOAT16_MAX)
+    use_fp16 = weights and bool(torch.isfinite(t).all()) and float(t.abs().max()) <= _FLOAT16_MAX
     return {_TAG: t.to(torch.float16 if use_fp16 else torch.bfloat16), "dtype": str(t.dtype).removeprefix("torch.")}
 
 
@@ -57,10 +57,8 @@ def compact_checkpoint(ckpt: dict) -> dict:
     """``ckpt`` with its float tensors at half width (``net`` float16, the rest bfloat16)."""
     if not isinstance(ckpt, dict):
         raise TypeError(f"a checkpoint to compact is a dict (net, opt, ...), not {type(ckpt).__name__}")
-    def narrower(weights: bool):
-        return lambda x: _narrow(x, weights) if torch.is_tensor(x) else x
-
-    return {"carry_format": _FORMAT, "checkpoint": {k: _walk(v, narrower(k == "net")) for k, v in ckpt.items()}}
+    body = {k: _walk(v, lambda x, weights=(k == "net"): _narrow(x, weights) if torch.is_tensor(x) else x) for k, v in ckpt.items()}
+    return {"carry_format": _FORMAT, "checkpoint": body}
 
 
 def expand_checkpoint(compact: dict) -> dict:

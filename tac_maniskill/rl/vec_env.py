@@ -79,9 +79,8 @@ class BatchedVecEnv(VecEnv):
         infos: list[dict] = [{"success": bool(success[i])} for i in range(self.num_envs)]
         for key in self.info_keys:
             if key in info:
-                values = _numpy(info[key]).astype(np.float64).reshape(self.num_envs)
-                for i in range(self.num_envs):
-                    infos[i][key] = float(values[i])
+                for env_info, value in zip(infos, _numpy(info[key]).reshape(self.num_envs).tolist()):
+                    env_info[key] = float(value)
         if done.any():
             rows = np.flatnonzero(done)
             for i in rows:
