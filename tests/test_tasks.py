@@ -6,6 +6,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 import pytest
+import sapien
 import torch
 from gymnasium.utils.env_checker import check_reset_return_type, data_equivalence
 from gymnasium.utils.passive_env_checker import check_action_space, check_observation_space, env_reset_passive_checker, env_step_passive_checker
@@ -279,6 +280,23 @@ def test_segmentation_camera_sees_the_object():
     handle_id = env.unwrapped.door.links_map["handle"].per_scene_id[0]
     assert (seg == handle_id).sum() > 50  # the handle is in view
     env.close()
+
+
+def test_an_env_made_after_another_was_closed_keeps_the_renderer_and_renders_the_same():
+    from tac_maniskill.envs import base
+    from tac_maniskill.keypoints.capture import render_camera
+
+    images = []
+    for _ in range(2):
+        env = make("TAC-DoorOpen-v1", split="test", variation=1)
+        env.reset(seed=3)
+        device = env.unwrapped._render_device
+        images.append(render_camera(env.unwrapped)["rgb"])
+        env.close()
+        del env
+        # the renderer outlives every env: a later env does not compile its pipelines again
+        assert isinstance(base._KEPT_RENDER_SYSTEMS.get(str(device)), sapien.render.RenderSystem)
+    assert torch.equal(images[0], images[1])
 
 
 def test_other_control_modes_and_bad_modes():

@@ -27,6 +27,7 @@ import torch
 
 from mani_skill.agents.robots import Panda
 from mani_skill.envs.sapien_env import BaseEnv
+import mani_skill.render.utils as render_utils
 from mani_skill.sensors.camera import CameraConfig
 from mani_skill.utils import sapien_utils
 from mani_skill.utils.scene_builder.table import TableSceneBuilder
@@ -45,6 +46,21 @@ EE_CONTACT_LINKS = ("panda_leftfinger", "panda_rightfinger", "panda_hand")
 ROBOT_BASE_POSE = sapien.Pose(p=[-0.615, 0.0, 0.0])
 #: The tasks' control mode when none is given (``control_mode`` absent or None).
 DEFAULT_CONTROL_MODE = "pd_ee_delta_pose"
+#: One render system per render device, held for the life of the process (:func:`keep_renderer`).
+_KEPT_RENDER_SYSTEMS: dict[str, sapien.render.RenderSystem] = {}
+
+
+def keep_renderer(device: sapien.Device) -> None:
+    """Hold one render system on ``device`` for the rest of the process.
+
+    SAPIEN tears its renderer down, compiled shader pipelines included, when the last render
+    system goes. Each env made after the previous one was closed then paid the first frame's
+    pipeline compilation again: 6–12 s on lavapipe, against 0.1 s for any later frame (measured
+    on a held-out evaluation that makes one env per episode). A render system kept here keeps
+    the renderer, so only a process's first frame pays."""
+    key = str(device)
+    if key not in _KEPT_RENDER_SYSTEMS:
+        _KEPT_RENDER_SYSTEMS[key] = sapien.render.RenderSystem(device)
 
 
 class TACBaseEnv(BaseEnv):
@@ -95,6 +111,8 @@ class TACBaseEnv(BaseEnv):
         self._prev_measures: dict[str, torch.Tensor] | None = None
         self._last_measures: dict[str, torch.Tensor] | None = None
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
+        if render_utils.can_render(self._render_device):
+            keep_renderer(self._render_device)
 
     # ------------------------------------------------------------------ gymnasium spec
     # ``gym.make`` gives the env a spec whose id is the registered one, without the module part
