@@ -9,7 +9,13 @@ machine: ``baseline`` (one process, episodes to the end) and ``fast`` (``--worke
 the task's stall stops or ``--stall-patience``; the trainer's defaults). Prints and writes, per case and setting, seconds per
 iteration, policy steps per episode, the share of the workers' time spent in rollouts (policy +
 simulation), ψθ (rendering the camera and the forward pass at reset), its backward pass, scene
-rebuilds and plain resets, and the trainer's own share (update, bookkeeping).
+rebuilds and plain resets, and the trainer's own share (update, bookkeeping). For the fast
+setting also the simulator's floor: its workers log the actions they send to the simulator, the
+bare task replays them afterwards (resets and rebuilds included), and
+``floor_seconds_per_iteration`` is the iteration's policy steps at that replay rate spread
+evenly over the workers; ``floor_ratio`` = floor / measured (1: nothing but simulation), and
+``policy_steps_per_episode_at_goal`` the episode length the iteration goal
+(:data:`GOAL_SECONDS`) would allow at the replay rate.
 
 ``--check-stall`` instead runs the episodes to the end with the rule in shadow mode and reports
 how often it would stop one, how often that episode still succeeded later (an episode the rule
@@ -21,6 +27,7 @@ from __future__ import annotations
 
 import json
 import platform
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,13 +41,17 @@ import train_keypoints_reinforce as T
 from tac_maniskill.reinforce.keypoint_net import KeypointNet
 from tac_maniskill.reinforce.reinforce import ReturnBaseline, gradient_from_sums, make_optimizer
 from tac_maniskill.reinforce.rollouts import RolloutPool
+from tac_maniskill.rl.envs import replay_action_log
+
+#: the issue's goal for seconds per iteration, per task (24 episodes, two workers)
+GOAL_SECONDS = {"TAC-DoorOpen-v1": 15.0, "TAC-BlockTumble-v1": 5.0}
 
 #: case -> the trainer arguments it runs with (the frozen policies the shipped ψθ were learned for)
 CASES = {
     "door_config_a": dict(env_id="TAC-DoorOpen-v1", handle_family="config_a", object_cells=True, sampled_actions=True,
-                          policy=Path("assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single.zip")),
+                          policy=Path("assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip")),
     "block": dict(env_id="TAC-BlockTumble-v1", object_cells=True,
-                  policy=Path("assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single.zip")),
+                  policy=Path("assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip")),
 }
 
 
@@ -70,14 +81,44 @@ def trainer_args(args: Args, case: str, **over) -> T.Args:
     return T.Args(**kw)
 
 
-def time_setting(targs: T.Args, iterations: int) -> dict:
+def time_setting(targs: T.Args, iterations: int, floor: bool = False) -> dict:
+    """One setting's timings; ``floor``: also replay the simulator-level actions of its training
+    episodes on the bare task (:func:`floor_of`)."""
     torch.manual_seed(0)
     net = KeypointNet(1)
     opt, sched = make_optimizer(net)
     baseline = ReturnBaseline(targs.baseline)
-    with T.make_pool(targs) as pool:  # the workers build their envs before the first iteration
-        T.train_iteration(targs, pool, net, opt, sched, baseline, 0)  # warm-up, not timed
-        entries = [T.train_iteration(targs, pool, net, opt, sched, baseline, it) for it in range(1, 1 + iterations)]
+    with tempfile.TemporaryDirectory() as work:
+        pool = RolloutPool(targs.workers, threads=targs.threads, **T.pool_kwargs(targs), **({"action_log": f"{work}/actions.npz"} if floor else {}))
+        with pool:  # the workers build their envs before the first iteration
+            T.train_iteration(targs, pool, net, opt, sched, baseline, 0)  # warm-up, not timed
+            entries = [T.train_iteration(targs, pool, net, opt, sched, baseline, it) for it in range(1, 1 + iterations)]
+        replays = [replay_action_log(targs.env_id, "tac_keypoints_axes", log, targs.handle_family) for log in pool.action_logs]
+    out = summarise(targs, entries, iterations)
+    if floor:
+        out.update(floor_of(targs, out, replays))
+    return out
+
+
+def floor_of(targs: T.Args, timed: dict, replays: list[tuple[float, float, int]]) -> dict:
+    """What the simulator alone needs for the iteration: the bare task's rate replaying the
+    setting's own actions (its resets and rebuilds included; no policy, wrapper, ψθ or
+    gradient), spread evenly over the workers, beside the measured seconds per iteration; and
+    the policy steps per episode that the iteration goal would allow at that rate."""
+    wall = sum(r[0] for r in replays)
+    cpu = sum(r[1] for r in replays)
+    steps = sum(r[2] for r in replays)
+    rate = steps / wall  # policy steps per second of one process
+    steps_per_iteration = timed["policy_steps_per_episode"] * targs.episodes_per_iteration
+    floor_s = steps_per_iteration / max(1, targs.workers) / rate
+    goal = GOAL_SECONDS[targs.env_id]
+    return {"replay_policy_steps_per_s": round(rate, 1), "replay_cpu_policy_steps_per_s": round(steps / cpu, 1), "replayed_policy_steps": steps,
+            "floor_seconds_per_iteration": round(floor_s, 2), "floor_ratio": round(floor_s / timed["seconds_per_iteration"], 3),
+            "goal_seconds_per_iteration": goal,
+            "policy_steps_per_episode_at_goal": round(goal * max(1, targs.workers) * rate / targs.episodes_per_iteration, 1)}
+
+
+def summarise(targs: T.Args, entries: list[dict], iterations: int) -> dict:
     seconds = float(np.mean([e["seconds"] for e in entries]))
     worker = {k: float(np.sum([e["worker_s"].get(k, 0.0) for e in entries])) for k in entries[0]["worker_s"]}
     busy = sum(worker.values())
@@ -97,8 +138,7 @@ def check_stall(args: Args, case: str) -> dict:
     targs.stall_patience = args.stall_patience or targs.stall_patience or 40
     if args.stall_far is not None:
         targs.stall_far = args.stall_far
-    kw = dict(env_id=targs.env_id, policy=str(targs.policy), handle_family=targs.handle_family, object_cells=targs.object_cells,
-              sampled_actions=targs.sampled_actions, stall=T.stall_rule(targs), shadow_stall=True)
+    kw = {**T.pool_kwargs(targs), "shadow_stall": True}
     torch.manual_seed(0)
     net = KeypointNet(1)
     specs = [s for it in range(-(-args.check_episodes // targs.episodes_per_iteration)) for s in T.iteration_specs(targs, it)][:args.check_episodes]
@@ -140,7 +180,7 @@ def main(args: Args) -> dict:
             over = {} if args.stall_patience is None else {"stall_patience": args.stall_patience}
             if args.stall_far is not None:
                 over["stall_far"] = args.stall_far
-            fast = time_setting(trainer_args(args, case, workers=args.workers, **over), args.iterations)
+            fast = time_setting(trainer_args(args, case, workers=args.workers, **over), args.iterations, floor=True)
             out[case] = {"baseline": base, "fast": fast, "ratio": round(base["seconds_per_iteration"] / fast["seconds_per_iteration"], 2)}
         out[case]["bench_wall_s"] = round(time.time() - t0, 1)
         print(case, json.dumps(out[case], indent=1))

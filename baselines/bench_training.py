@@ -10,7 +10,7 @@ For each task and method, in one process:
    (``train_ppo --record-actions``). The run's ``state.json`` gives the wall time by phase:
    rollouts (env steps, policy forward passes, the TAC wrapper), updates, the evaluation,
    checkpoints.
-2. ``replay``: the bare task (same kwargs, same resets and reconfigurations) steps exactly
+2. ``replay_action_log``: the bare task (same kwargs, same resets and reconfigurations) steps exactly
    those actions: the physics and IK the run asked for, with no policy, wrapper or learner —
    the floor on this machine.
 
@@ -35,13 +35,12 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import tyro
 
 import train_ppo
 from tac_maniskill.cli import EnvId, Method, check_choices
-from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, TRAIN_RECONFIGURE_EVERY, _task_kwargs
+from tac_maniskill.rl.envs import METHODS, replay_action_log
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS
 from tac_maniskill.tasks import ENV_IDS
 
@@ -56,25 +55,6 @@ class Args:
     updates: int = 1
     """PPO updates per measurement (each n_steps x 20 policy steps)"""
     seed: int = 0
-
-
-def replay(env_id: str, method: str, log_path: Path) -> tuple[float, float, int]:
-    """Wall and CPU seconds to step the bare task through the recorded actions, and the policy
-    steps they make."""
-    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
-
-    log = np.load(log_path)
-    actions, starts, seeds = log["actions"], list(log["episode_starts"]) + [len(log["actions"])], log["reset_seeds"]
-    kwargs = _task_kwargs(env_id, method, "train", None, HOLD_STEPS, None, None, "dense")
-    env = CPUGymWrapper(gym.make(env_id, reconfiguration_freq=TRAIN_RECONFIGURE_EVERY, **kwargs))
-    t, c = time.perf_counter(), time.process_time()
-    for k, seed in enumerate(seeds):
-        env.reset(seed=None if seed < 0 else int(seed))
-        for a in actions[starts[k]:starts[k + 1]]:
-            env.step(a)
-    elapsed, cpu = time.perf_counter() - t, time.process_time() - c
-    env.close()
-    return elapsed, cpu, len(actions) // HOLD_STEPS
 
 
 def _projection(budget: int, steps: int, train_s: float, first_eval_s: float, later_eval_s: float, n_evals: int) -> tuple[float, float]:
@@ -96,7 +76,7 @@ def bench_one(env_id: str, method: str, updates: int, seed: int, work: Path) -> 
     wall = time.perf_counter() - t
     state = json.loads((out / "state.json").read_text())
     timing, evals = state["timing"], state["evals"]
-    replay_s, replay_cpu_s, replay_steps = replay(env_id, method, log_path)
+    replay_s, replay_cpu_s, replay_steps = replay_action_log(env_id, method, log_path)
     budget = train_ppo.DEFAULT_BUDGET[env_id]
     n_evals = budget // train_ppo.default_eval_every(budget)
     res: dict = {}

@@ -160,9 +160,14 @@ def stall_rule(args: Args) -> Optional[StallStop]:
     return StallStop(args.stall_patience, args.stall_min_gain, args.stall_far or 0.0) if args.stall_patience else None
 
 
+def pool_kwargs(args: Args) -> dict:
+    """The rollout workers' arguments for a run's settings."""
+    return dict(env_id=args.env_id, policy=str(args.policy), handle_family=args.handle_family, object_cells=args.object_cells,
+                sampled_actions=args.sampled_actions, stall=stall_rule(args))
+
+
 def make_pool(args: Args) -> RolloutPool:
-    return RolloutPool(args.workers, threads=args.threads, env_id=args.env_id, policy=str(args.policy), handle_family=args.handle_family,
-                       object_cells=args.object_cells, sampled_actions=args.sampled_actions, stall=stall_rule(args))
+    return RolloutPool(args.workers, threads=args.threads, **pool_kwargs(args))
 
 
 def iteration_specs(args: Args, it: int) -> list[EpisodeSpec]:

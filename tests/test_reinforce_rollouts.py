@@ -114,10 +114,13 @@ def block_policy():
     return Path("assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single.zip")
 
 
-def test_worker_processes_give_the_in_process_results_and_gradient(block_policy):
+def test_worker_processes_give_the_in_process_results_and_gradient(block_policy, tmp_path):
     """Two workers each run a contiguous share; each share is what a fresh in-process worker
     gives for it (an env's later episodes depend on its earlier ones: contact state that a reset
-    does not restore), and the gradient sums add up."""
+    does not restore), and the gradient sums add up. Each worker logs its own share's
+    simulator-level actions, which replay on the bare task (bench_reinforce's floor)."""
+    from tac_maniskill.rl.envs import replay_action_log
+
     torch.manual_seed(0)
     net = KeypointNet(1)
     specs = [EpisodeSpec(seed=7 + e, sample_seed=100 + e) for e in range(2)]
@@ -128,8 +131,13 @@ def test_worker_processes_give_the_in_process_results_and_gradient(block_policy)
             alone.append(local.run(net, [spec]))
     with RolloutPool(0, **kw) as local:
         ev = local.run(net, [EpisodeSpec(seed=3, sample_seed=0, split="test", variation=1)], mode="greedy", grad=False)
-    with RolloutPool(2, **kw) as pool:
+    with RolloutPool(2, **kw, action_log=str(tmp_path / "actions.npz")) as pool:
         both = pool.run(net, specs)
+    assert pool.action_logs == [str(tmp_path / "actions_w0.npz"), str(tmp_path / "actions_w1.npz")]
+    for log, spec, e in zip(pool.action_logs, specs, both.episodes):
+        assert np.load(log)["reset_seeds"].tolist()[-1] == spec.seed
+        wall_s, cpu_s, policy_steps = replay_action_log("TAC-BlockTumble-v1", "tac_keypoints_axes", log)
+        assert policy_steps == e["steps"] and wall_s > 0 and cpu_s > 0
     keys = ("seed", "success", "return", "steps", "cell", "stopped_at")
     assert [{k: e[k] for k in keys} for r in alone for e in r.episodes] == [{k: e[k] for k in keys} for e in both.episodes]
     assert np.allclose(alone[0].sum_g + alone[1].sum_g, both.sum_g, atol=1e-6)

@@ -323,11 +323,10 @@ def test_command_line_defaults_are_the_named_tasks_presets(capsys):
 
 def test_action_log_records_what_the_simulator_was_asked_and_replays(tmp_path):
     """train_ppo --record-actions: the pd_ee_delta_pose actions the TAC wrapper sent, episode
-    by episode; bench_training's replay steps the bare task through exactly those."""
-    import bench_training
+    by episode; replay_action_log (bench_training, bench_reinforce) steps the bare task through exactly those."""
     import numpy as np
 
-    from tac_maniskill.rl.envs import make_policy_env
+    from tac_maniskill.rl.envs import make_policy_env, replay_action_log
 
     path = tmp_path / "actions.npz"
     env = make_policy_env("TAC-ButtonPress-v1", "tac_manual", split="train", action_log=str(path))
@@ -341,7 +340,7 @@ def test_action_log_records_what_the_simulator_was_asked_and_replays(tmp_path):
     log = np.load(path)
     assert log["actions"].shape == (12, 7) and log["episode_starts"].tolist() == [0, 8] and log["reset_seeds"].tolist() == [3, -1]
     assert np.abs(log["actions"]).max() <= 1.0
-    seconds, cpu_seconds, policy_steps = bench_training.replay("TAC-ButtonPress-v1", "tac_manual", path)
+    seconds, cpu_seconds, policy_steps = replay_action_log("TAC-ButtonPress-v1", "tac_manual", path)
     assert policy_steps == 6 and seconds > 0 and cpu_seconds > 0
     with pytest.raises(ValueError, match="--record-actions needs one CPU env process"):
         train_ppo.main(small_args(tmp_path, record_actions=path, num_envs=2))

@@ -186,18 +186,20 @@ class RolloutWorker:
     module docstring): training episodes in one kept env on the train split (its scene is
     rebuilt every few resets), held-out ones each in a fresh env. ``stall``: the rule that ends
     training episodes early (None: never); ``shadow_stall``: the rule only records where it
-    would have stopped (``baselines/bench_reinforce.py --check-stall``)."""
+    would have stopped (``baselines/bench_reinforce.py --check-stall``). ``action_log``: an
+    ``.npz`` path that receives the simulator-level actions of the training episodes when the
+    worker closes (:class:`tac_maniskill.rl.envs.ActionLog`; ``bench_reinforce.py`` replays them)."""
 
     def __init__(self, env_id: str, policy: str, handle_family: Optional[str] = None, object_cells: bool = False,
                  sampled_actions: bool = False, stall: Optional[StallStop] = None, shadow_stall: bool = False,
-                 num_keypoints: int = 1):
+                 num_keypoints: int = 1, action_log: Optional[str] = None):
         from stable_baselines3 import PPO
 
         from tac_maniskill.reinforce.keypoint_net import KeypointNet
         from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
         from tac_maniskill.tasks import task
 
-        self.env_id, self.handle_family = env_id, handle_family
+        self.env_id, self.handle_family, self.action_log = env_id, handle_family, action_log
         self.sampled_actions, self.stall, self.shadow_stall = sampled_actions, stall, shadow_stall
         self.policy = PPO.load(policy, device="cpu")
         self.net = KeypointNet(num_keypoints=num_keypoints)
@@ -213,13 +215,13 @@ class RolloutWorker:
     def _env(self, split: str, variation: Optional[int]):
         from tac_maniskill.rl.envs import make_policy_env
 
-        def make():
+        def make(action_log=None):
             return make_policy_env(self.env_id, "tac_keypoints_axes", split=split, variation=variation, keypoints=self.provider,
-                                   handle_family=self.handle_family)
+                                   handle_family=self.handle_family, action_log=action_log)
 
         if split == "train" and variation is None:  # kept: it reuses its scene for several resets
             if self._train_env is None:
-                self._train_env = make()
+                self._train_env = make(self.action_log)
             return self._train_env, False
         return make(), True  # a held-out episode gets a fresh env, as evaluate_keypoints.py runs it
 
@@ -316,19 +318,28 @@ class RolloutPool:
     and returns the results in the list's order with the gradient sums added up."""
 
     def __init__(self, workers: int, threads: int = 1, **kwargs):
-        """``kwargs``: :class:`RolloutWorker`'s arguments."""
+        """``kwargs``: :class:`RolloutWorker`'s arguments (with several workers, worker ``i``
+        writes its ``action_log`` to ``<stem>_w<i>.npz``: :meth:`action_logs`)."""
         if workers < 0:
             raise ValueError(f"workers={workers}: allowed >= 0 (0: in this process)")
         if kwargs.get("stall") is not None and not isinstance(kwargs["stall"], StallStop):
             raise ValueError(f"stall={kwargs['stall']!r}: a StallStop or None")
         kwargs["policy"] = str(Path(kwargs["policy"]))
         self.workers = workers
+        log = kwargs.get("action_log")
+        if not log:
+            self.action_logs: list[str] = []
+        elif workers == 0:
+            self.action_logs = [str(log)]
+        else:
+            self.action_logs = [str(Path(log).with_name(f"{Path(log).stem}_w{i}.npz")) for i in range(workers)]
         self._local = RolloutWorker(**kwargs) if workers == 0 else None
         self._procs, self._conns = [], []
         ctx = mp.get_context("spawn")
-        for _ in range(workers):
+        for i in range(workers):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker_main, args=(child, kwargs, threads), daemon=True)
+            wkw = {**kwargs, "action_log": self.action_logs[i]} if log else kwargs
+            p = ctx.Process(target=_worker_main, args=(child, wkw, threads), daemon=True)
             p.start()
             self._procs.append(p)
             self._conns.append(parent)

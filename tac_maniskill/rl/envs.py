@@ -103,6 +103,31 @@ class ActionLog(gym.Wrapper):
         return self.env.close()
 
 
+def replay_action_log(env_id: str, method: str, path, handle_family: str | None = None) -> tuple[float, float, int]:
+    """Step the bare task (a training policy env's task kwargs and reconfiguration schedule,
+    state observations, no policy or wrapper) through an :class:`ActionLog` file's actions with
+    its reset seeds: the simulator's own share of the run that recorded it. Returns wall and
+    CPU seconds and the policy steps the actions make (an episode's last policy step may hold
+    for fewer control steps: the episode ended within it)."""
+    import time
+
+    from mani_skill.utils.wrappers.gymnasium import CPUGymWrapper
+
+    log = np.load(path)
+    actions, seeds = log["actions"], log["reset_seeds"]
+    starts = list(log["episode_starts"]) + [len(actions)]
+    kwargs = _task_kwargs(env_id, method, "train", None, HOLD_STEPS, None, handle_family, "dense")
+    env = CPUGymWrapper(gym.make(env_id, reconfiguration_freq=TRAIN_RECONFIGURE_EVERY, **kwargs))
+    t, c = time.perf_counter(), time.process_time()
+    for k, seed in enumerate(seeds):
+        env.reset(seed=None if seed < 0 else int(seed))
+        for a in actions[starts[k]:starts[k + 1]]:
+            env.step(a)
+    elapsed, cpu = time.perf_counter() - t, time.process_time() - c
+    env.close()
+    return elapsed, cpu, int(sum(-(-(b - a) // HOLD_STEPS) for a, b in zip(starts[:-1], starts[1:])))
+
+
 def _task_kwargs(env_id: str, method: str, split: str, variation: int | None, hold_steps: int, render_mode: str | None,
                  handle_family: str | None, reward_mode: str) -> dict[str, Any]:
     """gym.make kwargs of a task env as every method's policy env uses it."""
