@@ -6,7 +6,8 @@
         --source descriptor --policy <single-keypoint policy .zip> --out F.json
 
 ``--source learned`` (default): ψθ's most likely superpixel at reset (a checkpoint written by
-``train_keypoints_reinforce.py``, which names its policy); ``--source descriptor``: the dense
+``train_keypoints_reinforce.py``: a run's ``final.pt``, which names its policy, or its resume
+point ``checkpoints/latest.pt``, whose run's ``state.json`` does); ``--source descriptor``: the dense
 descriptor provider's keypoint of the same name (no learning), the paper's comparison;
 ``--source ground_truth``: the generator's semantic point (the policy's training condition).
 ``--episodes-per-variation`` episodes (default one) on each of the ``--variations`` held-out test
@@ -65,6 +66,21 @@ class SelectKeypoint:
         return self.provider(env, obs)[:, [names.index(self.name)]]
 
 
+def run_settings(path: Path, ck: dict) -> dict:
+    """A ψθ checkpoint with the settings it was trained under: a ``final.pt`` (or shipped copy)
+    carries them; a run's resume point (``<run>/checkpoints/latest.pt``) takes them from its
+    run's ``state.json``."""
+    if "policy" in ck:
+        return ck
+    state_path = path.parent.parent / "state.json"
+    if not state_path.exists():
+        raise ValueError(f"{path} names no frozen policy and has no run state.json beside it ({state_path}): "
+                         "give a final.pt, a shipped ψθ or a run's checkpoints/latest.pt")
+    config = json.loads(state_path.read_text())["config"]
+    keys = ("env_id", "handle_family", "object_cells", "sampled_actions", "policy")
+    return {**ck, **{k: config[k] for k in keys}, "iterations": ck.get("iteration")}
+
+
 def main(args: Args) -> dict:
     for name in ("variations", "episodes_per_variation"):
         if getattr(args, name) < 1:
@@ -72,7 +88,7 @@ def main(args: Args) -> dict:
     if args.source == "learned":
         if args.keypoint_net is None or not args.keypoint_net.exists():
             raise FileNotFoundError(f"--source learned needs --keypoint-net (a ψθ checkpoint); got {args.keypoint_net}")
-        ck = torch.load(args.keypoint_net, weights_only=False)
+        ck = run_settings(args.keypoint_net, torch.load(args.keypoint_net, weights_only=False))
         for key in ("env_id", "handle_family"):
             if key in ck and ck[key] != getattr(args, key):
                 raise ValueError(f"{args.keypoint_net} was trained for {key}={ck[key]!r}, not {getattr(args, key)!r}")

@@ -4,6 +4,7 @@ the trainer end to end (bad input, a short run, kill-free resume, evaluation).""
 from __future__ import annotations
 
 import json
+import shutil
 
 import gymnasium as gym
 import pytest
@@ -160,6 +161,15 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     assert json.loads((tmp_path / "e.json").read_text())["success_rate"] == res["success_rate"]
     with pytest.raises(ValueError, match="was trained for env_id"):
         evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-DoorOpen-v1", keypoint_net=out / "final.pt", variations=1))
+    # the run's resume point (the same weights at the end) evaluates the same, its settings read from the run's state.json
+    latest = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", keypoint_net=out / "checkpoints" / "latest.pt",
+                                                             variations=1))
+    assert latest["results"] == res["results"] and latest["policy"] == res["policy"]
+    loose = tmp_path / "loose" / "ck" / "latest.pt"
+    loose.parent.mkdir(parents=True)
+    shutil.copy(out / "checkpoints" / "latest.pt", loose)
+    with pytest.raises(ValueError, match="names no frozen policy"):
+        evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", keypoint_net=loose, variations=1))
     gt = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                          policy=single_keypoint_policy, variations=1))
     assert gt["source"] == "ground_truth" and len(gt["results"]) == 1
