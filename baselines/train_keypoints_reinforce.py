@@ -196,7 +196,10 @@ def train_iteration(args: Args, pool: RolloutPool, net: KeypointNet, opt, sched,
     entry = {"iteration": it + 1, "mean_return": round(float(returns.mean()), 3), "success": float(np.mean([e["success"] for e in episodes])),
              "on_object": float(np.mean([e["on_object"] for e in episodes])), "loss": round(loss, 5), "lr": opt.param_groups[0]["lr"],
              "steps": int(sum(e["steps"] for e in episodes)), "seconds": round(time.perf_counter() - t0, 2), "rollout_wall_s": round(t_roll, 2),
-             "worker_s": {k: round(v, 2) for k, v in res.seconds.items()}}
+             "worker_s": {k: round(v, 2) for k, v in res.seconds.items()},
+             # what the learner sees: how spread ψθ's choice still is, and the size of its step
+             **{k: round(float(np.mean([e[k] for e in episodes])), 4) for k in ("entropy", "max_entropy", "p_max")},
+             "grad_norm": round(float(grad.norm()), 6)}
     if args.stall_patience:
         entry["stopped"] = int(sum(e.get("stopped_at") is not None for e in episodes))
     return entry
@@ -354,7 +357,7 @@ def main(args: Args) -> Path:
         for it in bar:
             entry = train_iteration(args, pool, net, opt, sched, baseline, it)
             state["history"].append(entry)
-            for k in ("mean_return", "success", "on_object", "loss", "lr", "seconds", "steps"):
+            for k in ("mean_return", "success", "on_object", "loss", "lr", "seconds", "steps", "entropy", "max_entropy", "p_max", "grad_norm"):
                 writer.add_scalar(f"train/{k}", entry[k], it + 1)
             bar.set_postfix(ret=entry["mean_return"], succ=entry["success"], s=entry["seconds"])
             if (it + 1) % args.eval_every == 0 or it + 1 == args.iterations:

@@ -28,6 +28,21 @@ def test_log_prob_sums_over_keypoints():
     torch.testing.assert_close(log_prob(logits, cells), torch.full((2,), 3 * -torch.log(torch.tensor(1024.0))))
 
 
+def test_choice_spread_of_uniform_and_peaked_choices():
+    from tac_maniskill.reinforce.reinforce import choice_spread
+
+    logits = torch.full((2, 1, GRID * GRID), float("-inf"))
+    logits[0, 0, :4] = 0.0  # uniform over 4 allowed cells
+    logits[1, 0, :] = 0.0
+    logits[1, 0, 7] = 50.0  # nearly all mass on one of 1024
+    out = choice_spread(logits)
+    assert torch.allclose(out["entropy"][0], torch.tensor(4.0).log()) and torch.allclose(out["max_entropy"][0], torch.tensor(4.0).log())
+    assert out["p_max"][0] == pytest.approx(0.25)
+    assert out["entropy"][1] < 1e-6 and out["max_entropy"][1] == pytest.approx(float(torch.tensor(1024.0).log()))
+    assert out["p_max"][1] == pytest.approx(1.0)
+    assert torch.isfinite(out["entropy"]).all()
+
+
 def test_gradient_step_favours_cells_that_beat_the_baseline():
     torch.manual_seed(0)
     logits = torch.zeros(4, 1, GRID, GRID, requires_grad=True)
@@ -150,6 +165,8 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     T.main(T.Args(iterations=2, resume=True, **kw))
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and [h["iteration"] for h in state["history"]] == [1, 2]
+    for h in state["history"]:  # what the learner saw: ψθ's spread over the object's cells and its step
+        assert 0.0 <= h["entropy"] <= h["max_entropy"] + 1e-6 and 0.0 < h["p_max"] <= 1.0 and 0.0 <= h["grad_norm"] < float("inf")
     assert state["evals"][-1]["iteration"] == 2
     for png in ("curve.png", "keypoints.png"):
         assert (out / png).stat().st_size > 1000

@@ -34,6 +34,19 @@ def log_prob(logits: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
     return torch.log_softmax(logits.flatten(2), dim=-1).gather(-1, cells[..., None]).squeeze(-1).sum(-1)
 
 
+def choice_spread(logits: torch.Tensor) -> dict[str, torch.Tensor]:
+    """How spread the keypoint choice is, per image, summed over keypoints, from (B, K, 32, 32)
+    or flat (B, K, 1024) logits (−inf for cells the choice was restricted from): ``entropy``
+    (nats; 0 = one cell), ``max_entropy`` (log of the number of cells allowed: a uniform
+    choice) and ``p_max`` (the most likely cell's probability, mean over keypoints). (B,) each."""
+    flat = logits.detach().flatten(2)
+    logp = torch.log_softmax(flat, dim=-1)
+    p = logp.exp()
+    entropy = -(p * logp.masked_fill(p == 0, 0.0)).sum(-1)
+    allowed = torch.isfinite(flat).sum(-1).clamp_min(1)
+    return {"entropy": entropy.sum(-1), "max_entropy": allowed.double().log().sum(-1).to(flat.dtype), "p_max": p.amax(-1).mean(-1)}
+
+
 def reinforce_loss(logits: torch.Tensor, cells: torch.Tensor, returns: torch.Tensor, baseline: torch.Tensor | float) -> torch.Tensor:
     """The REINFORCE surrogate loss (module docstring); its gradient raises the probability of
     cells whose return beat the baseline. ``returns`` (B,), ``baseline`` a scalar or (B,)."""

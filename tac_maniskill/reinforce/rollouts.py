@@ -226,7 +226,7 @@ class RolloutWorker:
         return make(), True  # a held-out episode gets a fresh env, as evaluate_keypoints.py runs it
 
     def run(self, state_dict: dict, episodes: list[EpisodeSpec], mode: str = "sample", grad: bool = True) -> WorkerResult:
-        from tac_maniskill.reinforce.reinforce import log_prob
+        from tac_maniskill.reinforce.reinforce import choice_spread, log_prob
 
         self.net.load_state_dict(state_dict)
         self.net.eval()
@@ -263,6 +263,7 @@ class RolloutWorker:
                 t0 = time.perf_counter()
                 self.net.zero_grad(set_to_none=True)
                 logp = log_prob(self.provider.last_logits, s.cells)[0]
+                ep.update({k: float(v[0]) for k, v in choice_spread(self.provider.last_logits).items()})
                 logp.backward()
                 g = flat_grad(params)
                 sum_rg = ret * g if sum_rg is None else sum_rg + ret * g
