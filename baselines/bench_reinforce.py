@@ -13,9 +13,11 @@ rebuilds and plain resets, and the trainer's own share (update, bookkeeping). Fo
 setting also the simulator's floor: its workers log the actions they send to the simulator, the
 bare task replays them afterwards (resets and rebuilds included), and
 ``floor_seconds_per_iteration`` is the iteration's policy steps at that replay rate spread
-evenly over the workers; ``floor_ratio`` = floor / measured (1: nothing but simulation), and
-``policy_steps_per_episode_at_goal`` the episode length the iteration goal
-(:data:`GOAL_SECONDS`) would allow at the replay rate.
+evenly over the workers; ``floor_ratio`` = floor / measured (1: nothing but simulation). The
+``cpu_*`` twins count CPU seconds instead (the workers' and the replay's own), which other jobs
+on the cores do not inflate: ``cpu_seconds_per_iteration`` is the workers' CPU time spread over
+them, i.e. an iteration on free cores. ``policy_steps_per_episode_at_goal``: the episode length
+the iteration goal (:data:`GOAL_SECONDS`) would allow at the replay's CPU rate.
 
 ``--check-stall`` instead runs the episodes to the end with the rule in shadow mode and reports
 how often it would stop one, how often that episode still succeeded later (an episode the rule
@@ -108,14 +110,20 @@ def floor_of(targs: T.Args, timed: dict, replays: list[tuple[float, float, int]]
     wall = sum(r[0] for r in replays)
     cpu = sum(r[1] for r in replays)
     steps = sum(r[2] for r in replays)
-    rate = steps / wall  # policy steps per second of one process
+    rate, cpu_rate = steps / wall, steps / cpu  # policy steps per (wall, CPU) second of one process
+    workers = max(1, targs.workers)
     steps_per_iteration = timed["policy_steps_per_episode"] * targs.episodes_per_iteration
-    floor_s = steps_per_iteration / max(1, targs.workers) / rate
+    floor_s = steps_per_iteration / workers / rate
+    cpu_floor_s = steps_per_iteration / workers / cpu_rate
     goal = GOAL_SECONDS[targs.env_id]
-    return {"replay_policy_steps_per_s": round(rate, 1), "replay_cpu_policy_steps_per_s": round(steps / cpu, 1), "replayed_policy_steps": steps,
+    return {"replay_policy_steps_per_s": round(rate, 1), "replay_cpu_policy_steps_per_s": round(cpu_rate, 1), "replayed_policy_steps": steps,
             "floor_seconds_per_iteration": round(floor_s, 2), "floor_ratio": round(floor_s / timed["seconds_per_iteration"], 3),
+            # the same in CPU seconds, which the other jobs on the cores do not inflate: an iteration on free cores
+            "cpu_seconds_per_iteration": round(timed["worker_cpu_seconds_per_iteration"] / workers, 2),
+            "cpu_floor_seconds_per_iteration": round(cpu_floor_s, 2),
+            "cpu_floor_ratio": round(cpu_floor_s * workers / timed["worker_cpu_seconds_per_iteration"], 3),
             "goal_seconds_per_iteration": goal,
-            "policy_steps_per_episode_at_goal": round(goal * max(1, targs.workers) * rate / targs.episodes_per_iteration, 1)}
+            "policy_steps_per_episode_at_goal": round(goal * workers * cpu_rate / targs.episodes_per_iteration, 1)}
 
 
 def summarise(targs: T.Args, entries: list[dict], iterations: int) -> dict:
@@ -130,6 +138,7 @@ def summarise(targs: T.Args, entries: list[dict], iterations: int) -> dict:
             "stopped_episodes": int(sum(e.get("stopped", 0) for e in entries)), "success": float(np.mean([e["success"] for e in entries])),
             "worker_share": {k: round(v / busy, 3) for k, v in worker.items()} if busy else {},
             "worker_seconds": {k: round(v / iterations, 2) for k, v in worker.items()},
+            "worker_cpu_seconds_per_iteration": round(float(np.mean([e["worker_cpu_s"] for e in entries])), 2),
             "trainer_share": round(trainer_s / float(np.sum([e["seconds"] for e in entries])), 3)}
 
 

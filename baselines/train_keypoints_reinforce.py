@@ -196,7 +196,7 @@ def train_iteration(args: Args, pool: RolloutPool, net: KeypointNet, opt, sched,
     entry = {"iteration": it + 1, "mean_return": round(float(returns.mean()), 3), "success": float(np.mean([e["success"] for e in episodes])),
              "on_object": float(np.mean([e["on_object"] for e in episodes])), "loss": round(loss, 5), "lr": opt.param_groups[0]["lr"],
              "steps": int(sum(e["steps"] for e in episodes)), "seconds": round(time.perf_counter() - t0, 2), "rollout_wall_s": round(t_roll, 2),
-             "worker_s": {k: round(v, 2) for k, v in res.seconds.items()},
+             "worker_s": {k: round(v, 2) for k, v in res.seconds.items()}, "worker_cpu_s": round(res.cpu_seconds, 2),
              # what the learner sees: how spread ψθ's choice still is, and the size of its step
              **{k: round(float(np.mean([e[k] for e in episodes])), 4) for k in ("entropy", "max_entropy", "p_max")},
              "grad_norm": round(float(grad.norm()), 6)}

@@ -179,6 +179,7 @@ class WorkerResult:
     sum_g: Optional[np.ndarray] = None  #: Σ g_n
     sum_rg_full: Optional[np.ndarray] = None  #: Σ R_full,n g_n with ``shadow_stall``: the returns of the episodes run to the end
     seconds: dict[str, float] = field(default_factory=dict)  #: reset / rebuild / psi / rollout / grad
+    cpu_seconds: float = 0.0  #: the workers' CPU time for the run, summed (what other jobs on the cores do not inflate)
 
 
 class RolloutWorker:
@@ -234,6 +235,7 @@ class RolloutWorker:
         self.provider.keep_graph = grad
         params = list(self.net.parameters())
         out = WorkerResult(seconds=dict(reset=0.0, rebuild=0.0, psi=0.0, rollout=0.0, grad=0.0, build=0.0))
+        cpu0 = time.process_time()
         sum_rg = sum_g = sum_rg_full = None
         for spec in episodes:
             t0 = time.perf_counter()
@@ -276,6 +278,7 @@ class RolloutWorker:
             out.episodes.append(ep)
             if fresh:
                 env.close()
+        out.cpu_seconds = time.process_time() - cpu0
         if grad and sum_g is not None:
             out.sum_rg, out.sum_g = sum_rg.numpy(), sum_g.numpy()
             out.sum_rg_full = None if sum_rg_full is None else sum_rg_full.numpy()
@@ -364,6 +367,7 @@ class RolloutPool:
             if status != "ok":
                 raise RuntimeError(f"rollout worker failed: {res}")
             total.episodes += res.episodes
+            total.cpu_seconds += res.cpu_seconds
             for k, v in res.seconds.items():
                 total.seconds[k] = total.seconds.get(k, 0.0) + v
             for name in ("sum_rg", "sum_g", "sum_rg_full"):
