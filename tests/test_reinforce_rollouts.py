@@ -149,6 +149,7 @@ def test_worker_processes_give_the_in_process_results_and_gradient(block_policy,
             assert e["return"] == pytest.approx(e["return_at_stop"]) and e["steps"] == e["stopped_at"] < 120
             assert e["return_at_stop"] < e["return_full"] or e["return_full"] < 0
     assert set(both.seconds) >= {"psi", "reset", "rebuild", "rollout", "grad"}
+    assert both.cpu_seconds > 0 and all(r.cpu_seconds > 0 for r in alone)  # the workers' CPU time, added up by the pool
 
 
 def test_a_stalled_episode_stops_and_its_return_counts_the_skipped_time(block_policy):
