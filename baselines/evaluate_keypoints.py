@@ -107,8 +107,7 @@ def main(args: Args) -> dict:
     policy, meta = T.load_frozen_policy(targs)
     name = meta["keypoints"].split(":", 1)[1]
     if args.source == "learned":
-        net = KeypointNet(num_keypoints=1)
-        net.load_state_dict(ck["net"])
+        net = KeypointNet.from_state_dict(ck["net"])
         net.eval()
     results = []
     runs = [(v, k) for v in range(args.variations) for k in range(args.episodes_per_variation)]

@@ -76,6 +76,9 @@ class Args:
     """batch (leave-one-out mean of the iteration), ema, or none"""
     object_cells: bool = False
     """restrict ψθ's softmax to the cells holding object pixels (segmentation); off = the paper"""
+    decoder_norm: bool = True
+    """per-channel GroupNorm in ψθ's up-blocks (KeypointNet); off: the appendix's plain layers,
+    whose last block dies under REINFORCE (its run folder gets a -relu_decoder suffix)"""
     sampled_actions: bool = False
     """the frozen policy samples its actions (seeded per episode) instead of taking the most
     likely ones: for a policy whose greedy actions stall where sampling does not (the door's)"""
@@ -111,6 +114,7 @@ class Args:
 def run_path(args: Args) -> Path:
     name = args.env_id + (f"-{args.handle_family}" if args.handle_family else "") + ("-object_cells" if args.object_cells else "")
     name += "-sampled_actions" if args.sampled_actions else ""
+    name += "" if args.decoder_norm else "-relu_decoder"
     return args.run_dir / name / f"seed{args.seed}"
 
 
@@ -163,7 +167,7 @@ def stall_rule(args: Args) -> Optional[StallStop]:
 def pool_kwargs(args: Args) -> dict:
     """The rollout workers' arguments for a run's settings."""
     return dict(env_id=args.env_id, policy=str(args.policy), handle_family=args.handle_family, object_cells=args.object_cells,
-                sampled_actions=args.sampled_actions, stall=stall_rule(args))
+                sampled_actions=args.sampled_actions, stall=stall_rule(args), decoder_norm=args.decoder_norm)
 
 
 def make_pool(args: Args) -> RolloutPool:
@@ -249,7 +253,7 @@ def save_checkpoint(path: Path, net, opt, sched, baseline: ReturnBaseline, itera
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "baseline": baseline.state_dict(),
-                "iteration": iteration, "num_keypoints": net.num_keypoints}, tmp)
+                "iteration": iteration, "num_keypoints": net.num_keypoints, "decoder_norm": net.decoder_norm}, tmp)
     tmp.replace(path)
 
 
@@ -313,7 +317,7 @@ def main(args: Args) -> Path:
     policy, meta = load_frozen_policy(args)
 
     torch.manual_seed(args.seed)
-    net = KeypointNet(num_keypoints=1)
+    net = KeypointNet(num_keypoints=1, decoder_norm=args.decoder_norm)
     opt, sched = make_optimizer(net, args.lr, args.milestones, args.lr_decay)
     baseline = ReturnBaseline(args.baseline)
     ckpt = out / "checkpoints" / "latest.pt"
@@ -323,6 +327,9 @@ def main(args: Args) -> Path:
             print(f"{out} is already finished ({state['iteration']} iterations)")
             return out
         c = torch.load(ckpt, weights_only=False)
+        if KeypointNet.has_decoder_norm(c["net"]) != args.decoder_norm:
+            raise ValueError(f"{ckpt} holds a ψθ with decoder_norm={not args.decoder_norm}; resume it with the same setting "
+                             f"(--decoder-norm / --no-decoder-norm), not decoder_norm={args.decoder_norm}")
         net.load_state_dict(c["net"])
         opt.load_state_dict(c["opt"])
         sched.load_state_dict(c["sched"])
@@ -380,7 +387,7 @@ def main(args: Args) -> Path:
     net.eval()
     final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
     plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")
-    torch.save({"net": net.state_dict(), "num_keypoints": 1, "env_id": args.env_id, "handle_family": args.handle_family,
+    torch.save({"net": net.state_dict(), "num_keypoints": 1, "decoder_norm": net.decoder_norm, "env_id": args.env_id, "handle_family": args.handle_family,
                 "object_cells": args.object_cells, "sampled_actions": args.sampled_actions,
                 "policy": str(args.policy), "iterations": state["iteration"]}, out / "final.pt")
     write_json(out / "final.json", {"env_id": args.env_id, "handle_family": args.handle_family, "seed": args.seed,

@@ -42,3 +42,60 @@ def test_empty_superpixel_is_flagged_not_nan():
     assert not ok.item() and torch.isfinite(target).all()
     with pytest.raises(ValueError, match="cell indices"):
         superpixel_points(pts, valid, torch.tensor([[GRID * GRID]]))
+
+
+def _reinforce_on_a_region(decoder_norm: bool, steps: int = 15) -> tuple[float, float, float]:
+    """REINFORCE (Adam at the paper's 1e-3, 24 draws a step, leave-one-out baseline) on two
+    fixed images with the choice restricted to a 6×6-cell patch and reward 1 for its 2×6
+    top rows: (the rewarded cells' probability before, after, the last block's active share
+    over the allowed cells)."""
+    from tac_maniskill.reinforce.learned_provider import masked_logits
+
+    torch.manual_seed(0)
+    images = torch.rand(2, 3, 128, 128)
+    allowed = torch.zeros(2, GRID, GRID, dtype=torch.bool)
+    allowed[:, 10:16, 12:18] = True
+    good = torch.zeros_like(allowed)
+    good[:, 10:12, 12:18] = True
+    allowed, good = allowed.flatten(1), good.flatten(1)
+    net = KeypointNet(1, decoder_norm=decoder_norm)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    seen = {}
+    net.up2.register_forward_hook(lambda m, i, o: seen.__setitem__("up2", o))
+    gen = torch.Generator().manual_seed(1)
+    p_good = []
+    for _ in range(steps):
+        logp = torch.log_softmax(masked_logits(net(images), allowed), -1)[:, 0]
+        p_good.append(float((logp.detach().exp() * good).sum(-1).mean()))
+        img = torch.arange(2).repeat_interleave(12)
+        cells = torch.multinomial(logp.detach().exp()[img], 1, generator=gen)[:, 0]
+        r = good[img, cells].float()
+        advantage = r - (r.sum() - r) / (len(r) - 1)
+        opt.zero_grad()
+        (-(advantage * logp[img, cells]).mean()).backward()
+        opt.step()
+    with torch.no_grad():
+        logp = torch.log_softmax(masked_logits(net(images), allowed), -1)[:, 0]
+    active = float((seen["up2"].flatten(2) > 0).float().mean(1)[allowed].mean())  # over the allowed cells
+    return p_good[0], float((logp.exp() * good).sum(-1).mean()), active
+
+
+def test_the_normalised_decoder_learns_a_rewarded_region_where_the_plain_one_hardly_moves():
+    """15 REINFORCE steps: with decoder_norm the rewarded cells' probability rises well past its
+    start (0.33) and the last block stays active on the allowed cells; the appendix's plain
+    decoder hardly moves (on the door's images its last block went dark: docs/experiments.md)."""
+    before, after, active = _reinforce_on_a_region(decoder_norm=True)
+    assert after > before + 0.3 and active > 0.3
+    before, after, _ = _reinforce_on_a_region(decoder_norm=False)
+    assert after < before + 0.05
+
+
+def test_a_state_dict_rebuilds_its_own_architecture():
+    for norm in (True, False):
+        net = KeypointNet(2, decoder_norm=norm)
+        again = KeypointNet.from_state_dict(net.state_dict())
+        assert again.decoder_norm is norm and again.num_keypoints == 2
+        x = torch.rand(1, 3, 128, 128)
+        assert torch.equal(net(x), again(x))
+    with pytest.raises(ValueError, match="not a KeypointNet state dict"):
+        KeypointNet.from_state_dict({"w": torch.zeros(1)})

@@ -161,6 +161,14 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     assert state["iteration"] == 1 and not state["finished"] and len(state["history"]) == 1
     with pytest.raises(FileExistsError, match="unfinished run"):
         T.main(T.Args(iterations=2, **kw))
+    # a resume point is taken on only by a ψθ of its own architecture
+    plain = T.run_path(T.Args(decoder_norm=False, **kw))
+    assert plain != out and plain.parent.name.endswith("-relu_decoder")
+    plain.parent.mkdir(parents=True)
+    out.rename(plain)
+    with pytest.raises(ValueError, match="decoder_norm=True; resume it with the same setting"):
+        T.main(T.Args(iterations=2, resume=True, decoder_norm=False, **kw))
+    plain.rename(out)
     # ... resumes from its checkpoint and finishes
     T.main(T.Args(iterations=2, resume=True, **kw))
     state = json.loads((out / "state.json").read_text())

@@ -7,6 +7,14 @@ resolution and concatenating the matching encoder features) → 1×1 conv to one
 keypoint → softmax over the 32×32 grid. Each output cell is a 4×4-pixel *superpixel* of the
 input; its 3D target is the mean of the back-projected depth points inside it
 (``superpixel_points``).
+
+``decoder_norm`` (default): each of the up-blocks' 3×3 convs is followed by a per-channel
+GroupNorm (one group per channel) before its ReLU, as U-Net blocks commonly are. Without it (the
+appendix's layers as listed) the 4-channel block feeding the head dies under REINFORCE with Adam
+at the paper's 1e-3: within five updates its ReLUs went dark on the handle (16 % → 1.6 % of units
+active), the logits over the object's cells became one constant and the gradient fell from 5e-2
+to 4e-9, so the choice stayed uniform for good (``docs/experiments.md``). Normalised, every
+channel stays about half active on every image.
 """
 
 from __future__ import annotations
@@ -19,17 +27,19 @@ GRID = 32  #: output cells per side
 CELL = 4  #: input pixels per cell side (128 / 32)
 
 
-def _conv(c_in: int, c_out: int) -> nn.Sequential:
-    return nn.Sequential(nn.Conv2d(c_in, c_out, 3, padding=1), nn.ReLU(inplace=True))
+def _conv(c_in: int, c_out: int, norm: bool = False) -> nn.Sequential:
+    """3×3 conv (padding 1), optionally a per-channel GroupNorm, ReLU."""
+    layers = [nn.Conv2d(c_in, c_out, 3, padding=1)] + ([nn.GroupNorm(c_out, c_out)] if norm else []) + [nn.ReLU(inplace=True)]
+    return nn.Sequential(*layers)
 
 
 class UpBlock(nn.Module):
-    """Upsample ×2, concatenate the skip features, two 3×3 convs."""
+    """Upsample ×2, concatenate the skip features, two 3×3 convs (``norm``: each normalised)."""
 
-    def __init__(self, c_in: int, c_skip: int, c_out: int):
+    def __init__(self, c_in: int, c_skip: int, c_out: int, norm: bool = False):
         super().__init__()
         self.up = nn.ConvTranspose2d(c_in, c_out, 2, stride=2)
-        self.convs = nn.Sequential(_conv(c_out + c_skip, c_out), _conv(c_out, c_out))
+        self.convs = nn.Sequential(_conv(c_out + c_skip, c_out, norm), _conv(c_out, c_out, norm))
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
         return self.convs(torch.cat([self.up(x), skip], dim=1))
@@ -38,16 +48,33 @@ class UpBlock(nn.Module):
 class KeypointNet(nn.Module):
     """Image (B, 3, 128, 128) in [0, 1] → logits (B, num_keypoints, 32, 32)."""
 
-    def __init__(self, num_keypoints: int = 1):
+    def __init__(self, num_keypoints: int = 1, decoder_norm: bool = True):
         super().__init__()
         if num_keypoints < 1:
             raise ValueError(f"num_keypoints={num_keypoints} must be >= 1")
         self.num_keypoints = num_keypoints
+        self.decoder_norm = bool(decoder_norm)
         self.enc = nn.ModuleList([_conv(3, 64), _conv(64, 128), _conv(128, 256), _conv(256, 512)])
         self.bottleneck = nn.Sequential(nn.Conv2d(512, 32, 1), nn.ReLU(inplace=True))
-        self.up1 = UpBlock(32, 256, 16)  # 8 → 16, skip from the 256-channel 16×16 level
-        self.up2 = UpBlock(16, 128, 4)  # 16 → 32, skip from the 128-channel 32×32 level
+        self.up1 = UpBlock(32, 256, 16, self.decoder_norm)  # 8 → 16, skip from the 256-channel 16×16 level
+        self.up2 = UpBlock(16, 128, 4, self.decoder_norm)  # 16 → 32, skip from the 128-channel 32×32 level
         self.head = nn.Conv2d(4, num_keypoints, 1)
+
+    @staticmethod
+    def has_decoder_norm(state_dict: dict) -> bool:
+        """Whether a state dict is of a ψθ with ``decoder_norm`` (its up-blocks hold GroupNorm
+        parameters; a checkpoint from before the option has none)."""
+        return any(k.startswith(("up1.convs.", "up2.convs.")) and k.endswith(".1.weight") for k in state_dict)
+
+    @classmethod
+    def from_state_dict(cls, state_dict: dict) -> "KeypointNet":
+        """A ψθ of the state dict's shape (keypoints from the head, ``decoder_norm`` from its
+        parameters) with its weights loaded."""
+        if "head.weight" not in state_dict:
+            raise ValueError(f"not a KeypointNet state dict (no head.weight; keys {sorted(state_dict)[:4]}...)")
+        net = cls(num_keypoints=int(state_dict["head.weight"].shape[0]), decoder_norm=cls.has_decoder_norm(state_dict))
+        net.load_state_dict(state_dict)
+        return net
 
     def forward(self, rgb: torch.Tensor) -> torch.Tensor:
         if rgb.ndim != 4 or rgb.shape[1:] != (3, 128, 128):

@@ -193,7 +193,7 @@ class RolloutWorker:
 
     def __init__(self, env_id: str, policy: str, handle_family: Optional[str] = None, object_cells: bool = False,
                  sampled_actions: bool = False, stall: Optional[StallStop] = None, shadow_stall: bool = False,
-                 num_keypoints: int = 1, action_log: Optional[str] = None):
+                 num_keypoints: int = 1, action_log: Optional[str] = None, decoder_norm: bool = True):
         from stable_baselines3 import PPO
 
         from tac_maniskill.reinforce.keypoint_net import KeypointNet
@@ -203,7 +203,7 @@ class RolloutWorker:
         self.env_id, self.handle_family, self.action_log = env_id, handle_family, action_log
         self.sampled_actions, self.stall, self.shadow_stall = sampled_actions, stall, shadow_stall
         self.policy = PPO.load(policy, device="cpu")
-        self.net = KeypointNet(num_keypoints=num_keypoints)
+        self.net = KeypointNet(num_keypoints=num_keypoints, decoder_norm=decoder_norm)
         self.provider = LearnedKeypoints(self.net, mode="sample", object_cells=object_cells)
         t = task(env_id)
         self.potential = POTENTIALS.get(t.task)
