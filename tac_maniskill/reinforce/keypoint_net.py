@@ -11,10 +11,10 @@ input; its 3D target is the mean of the back-projected depth points inside it
 ``decoder_norm`` (default): each of the up-blocks' 3×3 convs is followed by a per-channel
 GroupNorm (one group per channel) before its ReLU, as U-Net blocks commonly are. Without it (the
 appendix's layers as listed) the 4-channel block feeding the head dies under REINFORCE with Adam
-at the paper's 1e-3: within five updates its ReLUs went dark on the handle (16 % → 1.6 % of units
-active), the logits over the object's cells became one constant and the gradient fell from 5e-2
-to 4e-9, so the choice stayed uniform for good (``docs/experiments.md``). Normalised, every
-channel stays about half active on every image.
+at the paper's 1e-3: within five updates its ReLUs went dark on the handle's cells (17 % → 0 % of
+units active), the logits over the handle became one constant and the gradient fell from 5e-2
+to 1e-8, so the choice stayed uniform for good (``baselines/probe_keypoint_decoder.py``,
+``docs/experiments.md``). Normalised, the block stays about half active.
 """
 
 from __future__ import annotations
