@@ -121,6 +121,16 @@ def test_worker_processes_give_the_in_process_results_and_gradient(block_policy,
     simulator-level actions, which replay on the bare task (bench_reinforce's floor)."""
     from tac_maniskill.rl.envs import replay_action_log
 
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # as the workers run: the same reduction order in ψθ's backward pass
+    try:
+        _compare_workers_with_in_process(block_policy, tmp_path, replay_action_log)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _compare_workers_with_in_process(block_policy, tmp_path, replay_action_log):
+
     torch.manual_seed(0)
     net = KeypointNet(1)
     specs = [EpisodeSpec(seed=7 + e, sample_seed=100 + e) for e in range(2)]
