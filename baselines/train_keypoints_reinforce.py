@@ -253,7 +253,7 @@ def save_checkpoint(path: Path, net, opt, sched, baseline: ReturnBaseline, itera
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
     torch.save({"net": net.state_dict(), "opt": opt.state_dict(), "sched": sched.state_dict(), "baseline": baseline.state_dict(),
-                "iteration": iteration, "num_keypoints": net.num_keypoints, "decoder_norm": net.decoder_norm}, tmp)
+                "iteration": iteration, "num_keypoints": net.num_keypoints}, tmp)
     tmp.replace(path)
 
 
@@ -394,7 +394,7 @@ def main(args: Args) -> Path:
     net.eval()
     final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
     plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")
-    torch.save({"net": net.state_dict(), "num_keypoints": 1, "decoder_norm": net.decoder_norm, "env_id": args.env_id, "handle_family": args.handle_family,
+    torch.save({"net": net.state_dict(), "num_keypoints": 1, "env_id": args.env_id, "handle_family": args.handle_family,
                 "object_cells": args.object_cells, "sampled_actions": args.sampled_actions,
                 "policy": str(args.policy), "iterations": state["iteration"]}, out / "final.pt")
     write_json(out / "final.json", {"env_id": args.env_id, "handle_family": args.handle_family, "seed": args.seed,

@@ -119,17 +119,16 @@ def test_worker_processes_give_the_in_process_results_and_gradient(block_policy,
     gives for it (an env's later episodes depend on its earlier ones: contact state that a reset
     does not restore), and the gradient sums add up. Each worker logs its own share's
     simulator-level actions, which replay on the bare task (bench_reinforce's floor)."""
-    from tac_maniskill.rl.envs import replay_action_log
-
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # as the workers run: the same reduction order in ψθ's backward pass
     try:
-        _compare_workers_with_in_process(block_policy, tmp_path, replay_action_log)
+        _compare_workers_with_in_process(block_policy, tmp_path)
     finally:
         torch.set_num_threads(threads)
 
 
-def _compare_workers_with_in_process(block_policy, tmp_path, replay_action_log):
+def _compare_workers_with_in_process(block_policy, tmp_path):
+    from tac_maniskill.rl.envs import replay_action_log
 
     torch.manual_seed(0)
     net = KeypointNet(1)
