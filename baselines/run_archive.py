@@ -10,7 +10,7 @@ tracked folder; ``restore`` puts it back and marks the runs already reported as 
 A run is a folder with a ``state.json``: ``train_ppo`` runs (``<env id>/<exp name>/seed<k>``,
 progress ``timesteps``) and ``train_keypoints_reinforce`` runs (``reinforce_frozen/<case>/seed<k>``,
 progress ``iteration``). What is kept of one is its resume point: ``config.json``,
-``state.json``, ``eval.json``, ``checkpoints/`` (the latest checkpoint and, for PPO, the reward
+``state.json``, ``eval.json``, ``episodes.jsonl`` (REINFORCE's per-episode log), ``checkpoints/`` (the latest checkpoint and, for PPO, the reward
 normaliser) and ``tb/`` (its TensorBoard log so far); a finished run is not kept (it is reported
 by ``report.py`` / ``report_reinforce.py`` from its committed JSON). A torch checkpoint
 (``*.pt``: REINFORCE's ψθ with its Adam state, 19 MB) is kept as its half-width compact copy
@@ -32,7 +32,7 @@ from tac_maniskill.rl.carry import CARRY_SUFFIX, read_compact, write_compact
 from tac_maniskill.rl.runs import write_json
 
 #: the files of a run folder that resume it ...
-RESUME_FILES = ("config.json", "state.json", "eval.json")
+RESUME_FILES = ("config.json", "state.json", "eval.json", "episodes.jsonl")
 #: ... and its folders, copied whole: the latest checkpoint, and the TensorBoard log so far (tens of kB)
 RESUME_FOLDERS = ("checkpoints", "tb")
 #: largest file kept: a PPO resume point (an MLP with its optimiser state) is ~300 kB, the compact

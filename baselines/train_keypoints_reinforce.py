@@ -19,6 +19,8 @@ and a training episode that stops making progress ends early (``--stall-patience
 Writes under ``<run-dir>/<env id>[-<family>]/seed<k>/``: ``checkpoints/latest.pt`` (ψθ,
 optimiser, schedule, baseline; every ``--checkpoint-every`` iterations, atomically),
 ``state.json`` (per-iteration mean return and sampled success, evaluations, wall time),
+``episodes.jsonl`` (per iteration, each training episode's variation, cell, point in the object
+frame and outcome),
 ``tb/`` (TensorBoard), ``final.pt`` + ``final.json`` when done, and PNGs: ``curve.png``
 (success vs iteration) and ``keypoints.png`` (the greedy keypoint and ψθ's heat map on test
 images). ``--resume`` continues an interrupted run from its last checkpoint (at most one
@@ -206,7 +208,33 @@ def train_iteration(args: Args, pool: RolloutPool, net: KeypointNet, opt, sched,
              "grad_norm": round(float(grad.norm()), 6)}
     if args.stall_patience:
         entry["stopped"] = int(sum(e.get("stopped_at") is not None for e in episodes))
+    entry["episodes"] = episode_record(episodes)
     return entry
+
+
+#: the per-episode columns ``episodes.jsonl`` keeps of a training iteration
+EPISODE_COLUMNS = ("variation", "cell", "on_object", "point_object", "success", "return", "steps", "stopped_at")
+
+
+def episode_record(episodes: list[dict]) -> dict:
+    """An iteration's training episodes, column-wise (:data:`EPISODE_COLUMNS`): which train
+    variation, which cell (on the object or not), the cell's point in the object frame (m, at
+    reset), the outcome. What
+    ``report_reinforce.py`` maps where on the object a keypoint works from."""
+    rnd = {"return": lambda x: round(x, 3)}
+    return {k: [rnd.get(k, lambda x: x)(e.get(k)) for e in episodes] for k in EPISODE_COLUMNS}
+
+
+def append_episodes(path: Path, iteration: int, record: dict) -> None:
+    with path.open("a") as f:
+        f.write(json.dumps({"iteration": iteration, **record}) + "\n")
+
+
+def truncate_episodes(path: Path, iteration: int) -> None:
+    """Drop the lines of iterations after ``iteration`` (a resumed run redoes them)."""
+    if path.exists():
+        lines = [line for line in path.read_text().splitlines() if line and json.loads(line)["iteration"] <= iteration]
+        path.write_text("".join(line + "\n" for line in lines))
 
 
 def make_env(args: Args, provider: LearnedKeypoints, split: str, variation: int | None = None):
@@ -320,7 +348,7 @@ def main(args: Args) -> Path:
     _validate(args)
     torch.set_num_threads(args.threads)
     out = prepare_run_dir(run_path(args), args.resume, args.force)
-    state_path = out / "state.json"
+    state_path, episodes_path = out / "state.json", out / "episodes.jsonl"
     policy, meta = load_frozen_policy(args)
 
     torch.manual_seed(args.seed)
@@ -345,6 +373,7 @@ def main(args: Args) -> Path:
         # the history may run ahead of the checkpoint after a kill: keep what the checkpoint saw
         state["history"] = [h for h in state["history"] if h["iteration"] <= start]
         state["evals"] = [e for e in state["evals"] if e["iteration"] <= start]
+        truncate_episodes(episodes_path, start)
         print(f"resuming {out} at iteration {start}")
         if args.stop_at is not None and start >= args.stop_at and start < args.iterations:
             print(f"{out} is at iteration {start}, past --stop-at {args.stop_at}")
@@ -370,6 +399,7 @@ def main(args: Args) -> Path:
     try:
         for it in bar:
             entry = train_iteration(args, pool, net, opt, sched, baseline, it)
+            append_episodes(episodes_path, it + 1, entry.pop("episodes"))
             state["history"].append(entry)
             for k in ("mean_return", "success", "on_object", "loss", "lr", "seconds", "steps", "entropy", "max_entropy", "p_max", "grad_norm"):
                 writer.add_scalar(f"train/{k}", entry[k], it + 1)

@@ -7,10 +7,12 @@ import json
 import shutil
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch
 
 import tac_maniskill  # noqa: F401
+from tac_maniskill.assets.variations import load_variations
 from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet
 from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
 from tac_maniskill.reinforce.reinforce import ReturnBaseline, log_prob, make_optimizer, reinforce_loss
@@ -139,7 +141,7 @@ def test_trainer_refuses_bad_input(tmp_path, single_keypoint_policy):
 
 def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=tmp_path, episodes_per_iteration=2,
-              eval_every=2, eval_variations=1, threads=1, workers=0)
+              eval_every=2, eval_variations=1, threads=1, workers=0, object_cells=True)
     # a run stopped after one iteration (as if killed) ...
     with pytest.raises(KeyboardInterrupt):
         real = T.train_iteration
@@ -169,10 +171,25 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     with pytest.raises(ValueError, match="decoder_norm=True; resume it with the same setting"):
         T.main(T.Args(iterations=2, resume=True, decoder_norm=False, **kw))
     plain.rename(out)
+    # killed after its episode log got a line its checkpoint did not: the resumed run redoes it once
+    log = out / "episodes.jsonl"
+    with log.open("a") as f:
+        f.write(json.dumps({"iteration": 2, **{k: [None] for k in T.EPISODE_COLUMNS}}) + "\n")
     # ... resumes from its checkpoint and finishes
     T.main(T.Args(iterations=2, resume=True, **kw))
     state = json.loads((out / "state.json").read_text())
     assert state["finished"] and [h["iteration"] for h in state["history"]] == [1, 2]
+    lines = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [line["iteration"] for line in lines] == [1, 2]
+    n_train = len(load_variations("block_tumble", "train"))
+    for line in lines:  # each training episode: its train variation, cell, point on the block (its frame) and outcome
+        assert set(line) == {"iteration", *T.EPISODE_COLUMNS} and len(line["cell"]) == 2
+        assert all(0 <= v < n_train for v in line["variation"]) and all(isinstance(x, bool) for x in line["success"])
+        assert all(0 <= c < 1024 for c in line["cell"]) and all(s >= 1 for s in line["steps"])
+        assert all(line["on_object"])  # object cells only
+        for v, p in zip(line["variation"], line["point_object"]):  # on the block: within its half sizes (+ a pixel's slack)
+            half = np.asarray(load_variations("block_tumble", "train")[v].size) / 2
+            assert np.all(np.abs(p) <= half + 0.01), (v, p, half)
     for h in state["history"]:  # what the learner saw: ψθ's spread over the object's cells and its step
         assert 0.0 <= h["entropy"] <= h["max_entropy"] + 1e-6 and 0.0 < h["p_max"] <= 1.0 and 0.0 <= h["grad_norm"] < float("inf")
     assert state["evals"][-1]["iteration"] == 2
@@ -205,7 +222,8 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     with pytest.raises(ValueError, match="episodes_per_variation=0"):
         evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                         policy=single_keypoint_policy, episodes_per_variation=0))
-    stale = tmp_path / "report" / "runs" / "TAC-BlockTumble-v1" / "seed7.json"  # from a run since moved away
+    case = out.parent.name  # TAC-BlockTumble-v1-object_cells
+    stale = tmp_path / "report" / "runs" / case / "seed7.json"  # from a run since moved away
     stale.parent.mkdir(parents=True)
     stale.write_text("{}")
     other = {"seeds": 3, "final_eval": {"mean": 0.5, "std": 0.1, "per_seed": {}}}  # a case committed earlier, its runs not here
@@ -213,10 +231,10 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     summary = report_reinforce.main(report_reinforce.Args(run_dir=tmp_path, out=tmp_path / "report"))
     assert not stale.exists() and (stale.parent / "seed0.json").exists()
     assert summary["TAC-DoorOpen-v1-config_a"] == other
-    s = summary["TAC-BlockTumble-v1"]
+    s = summary[case]
     assert s["seeds"] == 1 and s["final_eval"]["per_seed"][0]["finished"]
     assert s["final_eval"]["mean"] == final["eval"]["success_rate"]
-    assert (tmp_path / "report" / "curves_TAC-BlockTumble-v1.png").stat().st_size > 1000
+    assert (tmp_path / "report" / f"curves_{case}.png").stat().st_size > 1000
 
 
 def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path, single_keypoint_policy):
@@ -254,6 +272,8 @@ def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path
     T.main(T.Args(stop_at=2, resume=True, **kw))
     state = json.loads((out / "state.json").read_text())
     assert [h["iteration"] for h in state["history"]] == [1, 2] and not state["finished"]
+    # the episode log came along, and goes on
+    assert [json.loads(line)["iteration"] for line in (out / "episodes.jsonl").read_text().splitlines()] == [1, 2]
 
 
 def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():

@@ -33,7 +33,8 @@ MODES = ("sample", "greedy")
 #: tasks not listed use all their object links.
 KEYPOINT_LINKS = {"door_open": ("handle",)}
 
-__all__ = ["MODES", "KEYPOINT_LINKS", "KeypointSample", "LearnedKeypoints", "image_to_input", "masked_logits", "object_cells_of", "world_points_image"]
+__all__ = ["MODES", "KEYPOINT_LINKS", "KeypointSample", "LearnedKeypoints", "image_to_input", "masked_logits", "object_cells_of",
+           "points_in_object_frame", "world_points_image"]
 
 
 @dataclass
@@ -44,6 +45,9 @@ class KeypointSample:
     on_object: torch.Tensor  #: (B, K) bool: the cell held object pixels
     mask: torch.Tensor  #: (B, 128, 128) bool object pixels
     allowed: torch.Tensor | None = None  #: (B, 1024) bool cells the choice was restricted to (None: all)
+    #: (B, K, 3) the points in the object's frame when they were chosen (m; the env's
+    #: ``object_pose_matrix``: the door's handle, the block, the button's box), None for an env without one
+    points_object: torch.Tensor | None = None
 
 
 def image_to_input(rgb: torch.Tensor) -> torch.Tensor:
@@ -78,6 +82,15 @@ def world_points_image(depth: torch.Tensor, K: torch.Tensor, E: torch.Tensor) ->
         out[i] = camera_to_world(backproject(uv, depth[i].reshape(-1), K[i]), E[i])
     valid = (depth > 0) & (depth < DEFAULT_MAX_DEPTH) & torch.isfinite(depth)
     return out.reshape(b, h, w, 3), valid
+
+
+def points_in_object_frame(env, points: torch.Tensor) -> torch.Tensor | None:
+    """World points (B, K, 3) in the env's object frame (``object_pose_matrix``), or None
+    when the env has no such frame."""
+    if not hasattr(env, "object_pose_matrix"):
+        return None
+    mat = env.object_pose_matrix().cpu().to(points.dtype)
+    return (points - mat[:, None, :3, 3]) @ mat[:, :3, :3]
 
 
 class LearnedKeypoints:
@@ -140,7 +153,8 @@ class LearnedKeypoints:
         if not ok.all():
             anything, _ = superpixel_points(points, valid, cells)  # the cell's own surface, object or not
             targets = torch.where(ok[..., None], targets, anything)
-        self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask, allowed=allowed)
+        self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask, allowed=allowed,
+                                   points_object=points_in_object_frame(env, targets))
         self.seconds += time.perf_counter() - t0
         return targets.to(env.device)
 

@@ -256,9 +256,12 @@ class RolloutWorker:
             s = self.provider.last
             stopped = r.get("return_at_stop") is not None
             ret = r["return_at_stop"] if stopped else r["return"]  # with shadow_stall, what a stopped episode would have scored
-            ep = {"seed": spec.seed, "variation": spec.variation, "success": r["success"], "return": ret, "steps": r["steps"],
+            variation = spec.variation if spec.variation is not None else int(u.variation_idx[0])  # the kept env draws its own
+            ep = {"seed": spec.seed, "variation": variation, "success": r["success"], "return": ret, "steps": r["steps"],
                   "cell": int(s.cells[0, 0]), "on_object": bool(s.on_object[0, 0]), "point": [round(float(x), 4) for x in s.points[0, 0]],
                   "rebuild": bool(rebuild)}
+            if s.points_object is not None:
+                ep["point_object"] = [round(float(x), 4) for x in s.points_object[0, 0]]
             if "stopped_at" in r:
                 ep.update(stopped_at=r["stopped_at"], return_full=r["return"], return_at_stop=r["return_at_stop"])
             if grad:
