@@ -8,8 +8,16 @@ run is reported at the iteration it reached, and marked so) and writes, per env 
 the training episodes, smoothed over 5 iterations, and the greedy keypoint on the held-out test
 variations), ``keypoints_<name>_seed<k>.png`` copies of each finished run's keypoint figure,
 ``runs/<name>/seed<k>.json`` (the run's history) and ``summary.json``
-(``{name: {"seeds", "iterations", "final_eval": {mean, std, per_seed}, "wall_min"}}``; a case
-without runs under ``--run-dir`` keeps the entry and files already there).
+(``{name: {"seeds", "iterations", "final_eval": {mean, std, per_seed}, "wall_min", "landscape"}}``;
+a case without runs under ``--run-dir`` keeps the entry and files already there).
+
+**Where on the object a keypoint works** (runs with an ``episodes.jsonl``): every training
+episode's keypoint, in the object frame, against the frozen policy's own keypoint (the
+ground-truth point it was trained with, e.g. the door's ``handle_top``) on the same variation.
+``landscape_<name>.png`` plots the training episodes' success by that distance, and the
+sampled keypoints' mean distance per iteration by seed (falling: ψθ moving toward the point
+the policy works from); ``summary.json``'s ``landscape`` has the binned success
+(:func:`keypoint_landscape`).
 """
 
 from __future__ import annotations
@@ -21,6 +29,13 @@ from pathlib import Path
 
 import numpy as np
 import tyro
+
+from tac_maniskill import assets
+from tac_maniskill.assets.variations import load_variations
+from tac_maniskill.tasks import task
+
+#: distance bins (m) of a sampled keypoint from the frozen policy's own keypoint
+DISTANCE_BINS = (0.0, 0.02, 0.04, 0.06, 0.08, 0.12, float("inf"))
 
 
 @dataclass
@@ -73,6 +88,87 @@ def plot(name: str, seeds: dict[int, dict], path: Path, smooth: int) -> None:
     plt.close(fig)
 
 
+def read_episodes(run: Path) -> list[dict]:
+    """A run's ``episodes.jsonl``: one dict of columns per iteration ([] without the file)."""
+    log = run / "episodes.jsonl"
+    return [json.loads(line) for line in log.read_text().splitlines() if line] if log.exists() else []
+
+
+def reference_points(state: dict, variations) -> dict[int, np.ndarray]:
+    """The frozen policy's own keypoint (``policy_meta["keypoints"]``: ``ground_truth:<name>`` or
+    ``jittered:<name>``) in the object frame of each train variation of the run's group, m."""
+    cfg, meta = state["config"], state["policy_meta"]
+    name = str(meta["keypoints"]).split(":", 1)[1]
+    specs = load_variations(task(cfg["env_id"]).task, "train", cfg.get("handle_family") or "default")
+    out = {}
+    for v in sorted(set(variations)):
+        geom = assets.generate(specs[v])
+        if name not in geom.keypoints:
+            raise ValueError(f"the frozen policy's keypoint {name!r} is none of this task's {list(geom.keypoints)}")
+        link, local = geom.keypoints[name]
+        if link != geom.axes_link:
+            raise ValueError(f"keypoint {name!r} is on link {link!r}, not the object frame's link {geom.axes_link!r}")
+        out[v] = np.asarray(local, dtype=float)
+    return out
+
+
+def keypoint_landscape(seeds: dict[int, tuple[dict, list[dict]]]) -> dict | None:
+    """Training episodes' success by the distance (m) of their keypoint from the frozen policy's
+    own, over all seeds given as ``{seed: (state, episode lines)}``; also each seed's mean
+    distance per iteration. None when no seed has logged episodes."""
+    dist, success, by_iter = [], [], {}
+    for k, (state, lines) in seeds.items():
+        lines = [ln for ln in lines if all(p is not None for p in ln["point_object"])]
+        if not lines:
+            continue
+        ref = reference_points(state, [v for ln in lines for v in ln["variation"]])
+        by_iter[k] = []
+        for ln in lines:
+            d = [float(np.linalg.norm(np.asarray(p) - ref[v])) for v, p in zip(ln["variation"], ln["point_object"])]
+            dist += d
+            success += [bool(x) for x in ln["success"]]
+            by_iter[k].append((ln["iteration"], float(np.mean(d))))
+    if not dist:
+        return None
+    dist_a, succ_a = np.asarray(dist), np.asarray(success)
+    bins = []
+    for lo, hi in zip(DISTANCE_BINS[:-1], DISTANCE_BINS[1:]):
+        inside = (dist_a >= lo) & (dist_a < hi)
+        if inside.any():
+            bins.append({"from_m": lo, "to_m": None if hi == float("inf") else hi, "episodes": int(inside.sum()),
+                         "success": round(float(succ_a[inside].mean()), 4)})
+    name = str(next(iter(seeds.values()))[0]["policy_meta"]["keypoints"]).split(":", 1)[1]
+    return {"reference": name, "episodes": len(dist), "success": round(float(succ_a.mean()), 4), "by_distance": bins,
+            "mean_distance_by_iteration": {k: [[i, round(d, 4)] for i, d in v] for k, v in by_iter.items()}}
+
+
+def plot_landscape(name: str, land: dict, path: Path, smooth: int) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (left, right) = plt.subplots(1, 2, figsize=(9, 3.5))
+    labels = [f"{b['from_m'] * 100:.0f}–{b['to_m'] * 100:.0f}" if b["to_m"] is not None else f"≥{b['from_m'] * 100:.0f}"
+              for b in land["by_distance"]]
+    bars = left.bar(labels, [b["success"] for b in land["by_distance"]], color="tab:blue")
+    for bar, b in zip(bars, land["by_distance"]):
+        left.annotate(f"n={b['episodes']}", (bar.get_x() + bar.get_width() / 2, bar.get_height()), ha="center", va="bottom", fontsize=7)
+    left.set_xlabel(f"keypoint's distance from {land['reference']} (cm)")
+    left.set_ylabel("training-episode success")
+    left.set_ylim(0, 1.05)
+    for k, pts in land["mean_distance_by_iteration"].items():
+        it, d = np.array(pts).T
+        right.plot(it[len(it) - len(_smooth(d, smooth)):], _smooth(d, smooth) * 100, label=f"seed {k}")
+    right.set_xlabel("iteration")
+    right.set_ylabel(f"sampled keypoints' mean distance (cm, smoothed {smooth})", fontsize=8)
+    right.legend(fontsize=7)
+    fig.suptitle(f"{name}: where the frozen policy's keypoint works ({land['episodes']} training episodes)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
 def main(args: Args) -> dict:
     runs = load(args.run_dir)
     if not runs:
@@ -101,6 +197,10 @@ def main(args: Args) -> dict:
         vals = [f["success_rate"] for f in finals.values() if f["success_rate"] is not None]
         summary[name] = {"seeds": len(seeds), "final_eval": {"mean": round(float(np.mean(vals)), 4) if vals else None,
                                                               "std": round(float(np.std(vals)), 4) if vals else None, "per_seed": finals}}
+        land = keypoint_landscape({k: (s, read_episodes(args.run_dir / name / f"seed{k}")) for k, s in seeds.items()})
+        if land is not None:
+            summary[name]["landscape"] = land
+            plot_landscape(name, land, args.out / f"landscape_{name}.png", args.smooth)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     for name, s in summary.items():
         print(f"{name}: held-out success {s['final_eval']['mean']} ({s['final_eval']['std']}) over {s['seeds']} seed(s): "

@@ -235,6 +235,30 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     assert s["seeds"] == 1 and s["final_eval"]["per_seed"][0]["finished"]
     assert s["final_eval"]["mean"] == final["eval"]["success_rate"]
     assert (tmp_path / "report" / f"curves_{case}.png").stat().st_size > 1000
+    land = s["landscape"]  # from the run's episodes.jsonl: its 2 × 2 training episodes
+    assert land["reference"] == "top_center_2" and land["episodes"] == 4 and sum(b["episodes"] for b in land["by_distance"]) == 4
+    assert [i for i, _ in land["mean_distance_by_iteration"][0]] == [1, 2]
+    assert (tmp_path / "report" / f"landscape_{case}.png").stat().st_size > 1000
+
+
+def test_keypoint_landscape_bins_success_by_the_distance_from_the_policys_own_keypoint():
+    state = {"config": {"env_id": "TAC-DoorOpen-v1", "handle_family": "config_a"}, "policy_meta": {"keypoints": "jittered:handle_top"}}
+    ref = report_reinforce.reference_points(state, [3, 7])
+    door = load_variations("door_open", "train", "config_a")
+    from tac_maniskill import assets
+
+    assert np.allclose(ref[7], assets.generate(door[7]).keypoints["handle_top"][1]) and not np.allclose(ref[3], ref[7])
+    lines = [{"iteration": 1, "variation": [3, 7, 7], "success": [True, True, False],
+              "point_object": [list(ref[3] + [0.0, 0.01, 0.0]), list(ref[7] + [0.0, 0.0, -0.03]), list(ref[7] + [0.0, 0.09, 0.0])]},
+             {"iteration": 2, "variation": [3], "success": [False], "point_object": [list(ref[3] + [0.05, 0.0, 0.0])]}]
+    land = report_reinforce.keypoint_landscape({0: (state, lines)})
+    assert land["reference"] == "handle_top" and land["episodes"] == 4 and land["success"] == 0.5
+    assert [(b["from_m"], b["to_m"], b["episodes"], b["success"]) for b in land["by_distance"]] == [
+        (0.0, 0.02, 1, 1.0), (0.02, 0.04, 1, 1.0), (0.04, 0.06, 1, 0.0), (0.08, 0.12, 1, 0.0)]
+    assert land["mean_distance_by_iteration"][0] == [[1, round((0.01 + 0.03 + 0.09) / 3, 4)], [2, 0.05]]
+    assert report_reinforce.keypoint_landscape({0: (state, [])}) is None
+    with pytest.raises(ValueError, match="keypoint 'top_center_2' is none of this task's"):
+        report_reinforce.reference_points({**state, "policy_meta": {"keypoints": "ground_truth:top_center_2"}}, [3])
 
 
 def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path, single_keypoint_policy):
