@@ -27,8 +27,8 @@ import tyro
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from tac_maniskill.keypoints.capture import render_camera
 from tac_maniskill.reinforce.keypoint_net import KeypointNet, superpixel_points
-from tac_maniskill.reinforce.learned_provider import KEYPOINT_LINKS, image_to_input, masked_logits, object_cells_of, world_points_image
-from tac_maniskill.reinforce.reinforce import choice_spread
+from tac_maniskill.reinforce.learned_provider import KEYPOINT_LINKS, image_to_input, object_cells_of, world_points_image
+from tac_maniskill.reinforce.reinforce import reinforce_on_fixed_reward
 
 
 @dataclass
@@ -70,27 +70,12 @@ def main(args: Args) -> list[dict]:
     print(f"handle cells per image {allowed.sum(1).tolist()}, rewarded {good.sum(1).tolist()}")
     torch.manual_seed(args.seed)
     net = KeypointNet(1, decoder_norm=args.decoder_norm)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-    seen: dict[str, torch.Tensor] = {}
-    net.up2.register_forward_hook(lambda m, i, o: seen.__setitem__("up2", o))
-    gen = torch.Generator().manual_seed(args.seed + 1)
-    img = torch.arange(len(images)).repeat_interleave(args.draws)
+    raw = reinforce_on_fixed_reward(net, images, allowed, good, args.updates, args.draws, torch.Generator().manual_seed(args.seed + 1))
     rows = []
-    for update in range(args.updates):
-        logits = masked_logits(net(images), allowed)
-        logp = torch.log_softmax(logits, -1)[:, 0]
-        cells = torch.multinomial(logp.detach().exp()[img], 1, generator=gen)[:, 0]
-        reward = good[img, cells].float()
-        advantage = reward - (reward.sum() - reward) / (len(reward) - 1)
-        opt.zero_grad()
-        (-(advantage * logp[img, cells]).mean()).backward()
-        grad_norm = float(torch.cat([p.grad.flatten() for p in net.parameters() if p.grad is not None]).norm())
-        opt.step()
-        spread = choice_spread(logits)
-        active = float((seen["up2"].detach().flatten(2) > 0).float().mean(1)[allowed].mean())
-        row = {"update": update, "reward": round(float(reward.mean()), 3), "p_rewarded": round(float((logp.detach().exp() * good).sum(-1).mean()), 3),
-               "entropy": round(float(spread["entropy"].mean()), 3), "max_entropy": round(float(spread["max_entropy"].mean()), 3),
-               "grad_norm": float(f"{grad_norm:.3e}"), "last_block_active": round(active, 3)}
+    for update, r in enumerate(raw):
+        row = {"update": update, "reward": round(r["reward"], 3), "p_rewarded": round(r["p_rewarded"], 3), "entropy": round(r["entropy"], 3),
+               "max_entropy": round(r["max_entropy"], 3), "grad_norm": float(f"{r['grad_norm']:.3e}"),
+               "last_block_active": round(r["last_block_active"], 3)}
         rows.append(row)
         if update % 5 == 0 or update == args.updates - 1:
             print(row)

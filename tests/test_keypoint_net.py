@@ -47,9 +47,9 @@ def test_empty_superpixel_is_flagged_not_nan():
 def _reinforce_on_a_region(decoder_norm: bool, steps: int = 15) -> tuple[float, float, float]:
     """REINFORCE (Adam at the paper's 1e-3, 24 draws a step, leave-one-out baseline) on two
     fixed images with the choice restricted to a 6×6-cell patch and reward 1 for its 2×6
-    top rows: (the rewarded cells' probability before, after, the last block's active share
-    over the allowed cells)."""
-    from tac_maniskill.reinforce.learned_provider import masked_logits
+    top rows: (the rewarded cells' probability before, after ``steps`` updates, the last
+    block's active share over the allowed cells then)."""
+    from tac_maniskill.reinforce.reinforce import reinforce_on_fixed_reward
 
     torch.manual_seed(0)
     images = torch.rand(2, 3, 128, 128)
@@ -57,27 +57,9 @@ def _reinforce_on_a_region(decoder_norm: bool, steps: int = 15) -> tuple[float, 
     allowed[:, 10:16, 12:18] = True
     good = torch.zeros_like(allowed)
     good[:, 10:12, 12:18] = True
-    allowed, good = allowed.flatten(1), good.flatten(1)
     net = KeypointNet(1, decoder_norm=decoder_norm)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-    seen = {}
-    net.up2.register_forward_hook(lambda m, i, o: seen.__setitem__("up2", o))
-    gen = torch.Generator().manual_seed(1)
-    p_good = []
-    for _ in range(steps):
-        logp = torch.log_softmax(masked_logits(net(images), allowed), -1)[:, 0]
-        p_good.append(float((logp.detach().exp() * good).sum(-1).mean()))
-        img = torch.arange(2).repeat_interleave(12)
-        cells = torch.multinomial(logp.detach().exp()[img], 1, generator=gen)[:, 0]
-        r = good[img, cells].float()
-        advantage = r - (r.sum() - r) / (len(r) - 1)
-        opt.zero_grad()
-        (-(advantage * logp[img, cells]).mean()).backward()
-        opt.step()
-    with torch.no_grad():
-        logp = torch.log_softmax(masked_logits(net(images), allowed), -1)[:, 0]
-    active = float((seen["up2"].flatten(2) > 0).float().mean(1)[allowed].mean())  # over the allowed cells
-    return p_good[0], float((logp.exp() * good).sum(-1).mean()), active
+    rows = reinforce_on_fixed_reward(net, images, allowed.flatten(1), good.flatten(1), steps + 1, 12, torch.Generator().manual_seed(1))
+    return rows[0]["p_rewarded"], rows[-1]["p_rewarded"], rows[-1]["last_block_active"]
 
 
 def test_the_normalised_decoder_learns_a_rewarded_region_where_the_plain_one_hardly_moves():

@@ -25,7 +25,8 @@ PAPER_MILESTONES = (200, 1000)
 PAPER_LR_DECAY = 0.3
 PAPER_EPISODES_PER_ITERATION = 24
 
-__all__ = ["BASELINES", "reinforce_loss", "ReturnBaseline", "make_optimizer", "log_prob", "gradient_from_sums"]
+__all__ = ["BASELINES", "reinforce_loss", "ReturnBaseline", "make_optimizer", "log_prob", "gradient_from_sums", "choice_spread",
+           "reinforce_on_fixed_reward"]
 
 
 def log_prob(logits: torch.Tensor, cells: torch.Tensor) -> torch.Tensor:
@@ -108,3 +109,41 @@ def gradient_from_sums(sum_rg: torch.Tensor, sum_g: torch.Tensor, n: int, a: flo
     """∇θ of :func:`reinforce_loss` from the sums Σ R_n g_n and Σ g_n of N episodes' gradients
     g_n = ∇θ log πθ(c_n | image_n), for advantages ``a R_n − c`` (:meth:`ReturnBaseline.affine`)."""
     return -(a * sum_rg - c * sum_g) / n
+
+
+def reinforce_on_fixed_reward(net: KeypointNet, images: torch.Tensor, allowed: torch.Tensor, rewarded: torch.Tensor, updates: int,
+                              draws: int, generator: torch.Generator, lr: float = PAPER_LR) -> list[dict]:
+    """REINFORCE on fixed images against a known reward, without a simulator: can ψθ learn
+    where the reward is? ``images`` (N, 3, 128, 128) in [0, 1]; the choice is restricted to
+    ``allowed`` (N, 1024) cells, and a drawn cell earns 1 when it is in ``rewarded`` (N, 1024),
+    else 0. Each update draws ``draws`` cells per image (the trainer's batch: N × draws
+    episodes), uses the leave-one-out baseline and takes one Adam step (``lr``; ψθ's first
+    output). One row per update, measured on that update's forward pass, before its step:
+    ``reward`` (mean of the draws), ``p_rewarded`` (the rewarded cells' probability, mean over
+    images), ``entropy`` / ``max_entropy`` (nats, mean), ``grad_norm`` (of the step) and
+    ``last_block_active`` (the share of the last up-block's units > 0 on the allowed cells)."""
+    from tac_maniskill.reinforce.learned_provider import masked_logits
+
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    seen: dict[str, torch.Tensor] = {}
+    hook = net.up2.register_forward_hook(lambda m, i, o: seen.__setitem__("up2", o))
+    img = torch.arange(len(images)).repeat_interleave(draws)
+    rows = []
+    try:
+        for _ in range(updates):
+            logits = masked_logits(net(images), allowed)[:, :1]
+            probs = logits.detach().softmax(-1)[:, 0]
+            cells = torch.multinomial(probs[img], 1, generator=generator)
+            reward = rewarded[img, cells[:, 0]].float()
+            opt.zero_grad()
+            reinforce_loss(logits[img], cells, reward, ReturnBaseline("batch")(reward)).backward()
+            grad_norm = float(torch.cat([p.grad.flatten() for p in net.parameters() if p.grad is not None]).norm())
+            opt.step()
+            spread = choice_spread(logits)
+            rows.append({"reward": float(reward.mean()), "p_rewarded": float((probs * rewarded).sum(-1).mean()),
+                         "entropy": float(spread["entropy"].mean()), "max_entropy": float(spread["max_entropy"].mean()),
+                         "grad_norm": grad_norm,
+                         "last_block_active": float((seen["up2"].detach().flatten(2) > 0).float().mean(1)[allowed].mean())})
+    finally:
+        hook.remove()
+    return rows
