@@ -161,6 +161,7 @@ def plot_landscape(name: str, land: dict, path: Path, smooth: int) -> None:
         it, d = np.array(pts).T
         right.plot(it[len(it) - len(_smooth(d, smooth)):], _smooth(d, smooth) * 100, label=f"seed {k}")
     right.set_xlabel("iteration")
+    right.xaxis.set_major_locator(plt.MaxNLocator(integer=True))
     right.set_ylabel(f"sampled keypoints' mean distance (cm, smoothed {smooth})", fontsize=8)
     right.legend(fontsize=7)
     fig.suptitle(f"{name}: where the frozen policy's keypoint works ({land['episodes']} training episodes)", fontsize=9)
