@@ -12,7 +12,8 @@ command that made it). ``clone``: a ``pretrain_bc.py`` behaviour clone (``<out>.
 ``<out>.json`` it writes beside it) → the same place, its JSON (held-out action accuracy,
 demonstrations kept, arguments) as the sidecar. ``keypoint-net``: ``final.pt`` of a finished REINFORCE run →
 ``assets/reinforce/<env id>[-<family>].pt`` (fp16 weights; ``policy`` rewritten to the shipped
-copy of the frozen policy, which must exist).
+copy of the frozen policy, which must exist); ``--resume-point``: an unfinished run's latest
+checkpoint instead, which is then evaluated as shipped (``<name>.eval.json`` beside it).
 """
 
 from __future__ import annotations
@@ -42,12 +43,20 @@ class Policy:
 
 @dataclass
 class KeypointNet:
-    """Ship a finished REINFORCE run's final.pt as assets/reinforce/<env id>[-<family>].pt."""
+    """Ship a finished REINFORCE run's final.pt as assets/reinforce/<env id>[-<family>].pt
+    (or, with --resume-point, an unfinished run's latest checkpoint, evaluated as shipped)."""
 
     run: Path
-    """a finished train_keypoints_reinforce run folder"""
+    """a train_keypoints_reinforce run folder (finished, or unfinished with --resume-point)"""
     policy: Path
     """the shipped frozen policy it was trained with"""
+    resume_point: bool = False
+    """ship the run's checkpoints/latest.pt (the run goes on): the shipped copy is evaluated on the
+    held-out variations (``episodes_per_variation`` each, greedy keypoint, the run's action mode)
+    and that evaluation, written beside it as ``<name>.eval.json``, is its held-out success"""
+    episodes_per_variation: int = 3
+    variations: int = 15
+    """--resume-point: the held-out variations evaluated (the first N of the test split)"""
 
 
 @dataclass
@@ -115,21 +124,38 @@ def ship_clone(checkpoint: Path, name: str = "") -> Path:
     return _ship_policy_zip(checkpoint, {**meta, "from_clone": str(checkpoint), "trained_on": TRAINED_ON}, name)
 
 
-def ship_keypoint_net(run: Path, policy: Path) -> Path:
-    _finished(run)
+def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episodes_per_variation: int = 3, variations: int = 15) -> Path:
     if not policy.exists() or not policy.with_suffix(".json").exists():
         raise FileNotFoundError(f"ship the frozen policy first: {policy} (and its .json) not found")
-    ck = torch.load(run / "final.pt", weights_only=False)
+    if resume_point:
+        state_path, latest = run / "state.json", run / "checkpoints" / "latest.pt"
+        if not state_path.exists() or not latest.exists():
+            raise FileNotFoundError(f"{run}: --resume-point needs a REINFORCE run's state.json and checkpoints/latest.pt")
+        state = json.loads(state_path.read_text())
+        cfg, saved = state["config"], torch.load(latest, weights_only=False)
+        ck = {"net": saved["net"], "num_keypoints": saved["num_keypoints"], "iterations": saved["iteration"],
+              **{k: cfg[k] for k in ("env_id", "handle_family", "object_cells", "sampled_actions")}}
+        record = {"env_id": cfg["env_id"], "handle_family": cfg["handle_family"], "seed": cfg["seed"], "iterations": saved["iteration"],
+                  "of_iterations": cfg["iterations"], "unfinished": True}
+    else:
+        _finished(run)
+        ck = torch.load(run / "final.pt", weights_only=False)
+        final = json.loads((run / "final.json").read_text())
+        record = {k: final[k] for k in ("env_id", "handle_family", "seed", "iterations", "wall_s")} | {"held_out_success": final["eval"]["success_rate"]}
     ck["net"] = {k: v.half() for k, v in ck["net"].items()}
     ck["policy"] = str(policy)
     name = ck["env_id"] + (f"-{ck['handle_family']}" if ck.get("handle_family") else "")
     dest = assets_dir() / "reinforce" / f"{name}.pt"
     dest.parent.mkdir(parents=True, exist_ok=True)
     torch.save(ck, dest)
-    final = json.loads((run / "final.json").read_text())
-    dest.with_suffix(".json").write_text(json.dumps({k: final[k] for k in ("env_id", "handle_family", "seed", "iterations", "wall_s")}
-                                                    | {"held_out_success": final["eval"]["success_rate"], "from_run": str(run),
-                                                       "policy": str(policy)}, indent=2) + "\n")
+    if resume_point:  # the number that goes with the file is the shipped (fp16) copy's own
+        import evaluate_keypoints
+
+        ev = evaluate_keypoints.main(evaluate_keypoints.Args(env_id=ck["env_id"], handle_family=ck["handle_family"], keypoint_net=dest,
+                                                             variations=variations, episodes_per_variation=episodes_per_variation,
+                                                             out=dest.with_name(f"{name}.eval.json")))
+        record |= {"held_out_success": ev["success_rate"], "held_out_episodes": len(ev["results"]), "evaluation": f"{name}.eval.json"}
+    dest.with_suffix(".json").write_text(json.dumps(record | {"from_run": str(run), "policy": str(policy)}, indent=2) + "\n")
     return dest
 
 
@@ -139,7 +165,7 @@ def main(args: Policy | Clone | KeypointNet) -> Path:
     elif isinstance(args, Clone):
         dest = ship_clone(args.checkpoint, args.name)
     else:
-        dest = ship_keypoint_net(args.run, args.policy)
+        dest = ship_keypoint_net(args.run, args.policy, args.resume_point, args.episodes_per_variation, args.variations)
     print(f"shipped {dest}")
     return dest
 

@@ -261,7 +261,7 @@ def test_keypoint_landscape_bins_success_by_the_distance_from_the_policys_own_ke
         report_reinforce.reference_points({**state, "policy_meta": {"keypoints": "ground_truth:top_center_2"}}, [3])
 
 
-def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path, single_keypoint_policy):
+def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path, single_keypoint_policy, monkeypatch):
     import shutil
 
     import run_archive
@@ -298,6 +298,23 @@ def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path
     assert [h["iteration"] for h in state["history"]] == [1, 2] and not state["finished"]
     # the episode log came along, and goes on
     assert [json.loads(line)["iteration"] for line in (out / "episodes.jsonl").read_text().splitlines()] == [1, 2]
+
+    # the unfinished run's resume point shipped: evaluated as shipped, and it re-evaluates to that number
+    import ship
+
+    monkeypatch.setattr(ship, "assets_dir", lambda: tmp_path / "assets")
+    with pytest.raises(ValueError, match="not a finished run"):
+        ship.main(ship.KeypointNet(run=out, policy=single_keypoint_policy))
+    with pytest.raises(FileNotFoundError, match="needs a REINFORCE run's state.json and checkpoints/latest.pt"):
+        ship.main(ship.KeypointNet(run=tmp_path / "nothing", policy=single_keypoint_policy, resume_point=True))
+    dest = ship.main(ship.KeypointNet(run=out, policy=single_keypoint_policy, resume_point=True, variations=1, episodes_per_variation=2))
+    record = json.loads(dest.with_suffix(".json").read_text())
+    assert dest.name == "TAC-BlockTumble-v1.pt" and record["iterations"] == 2 and record["of_iterations"] == 3 and record["unfinished"]
+    assert record["held_out_episodes"] == 2 and record["policy"] == str(single_keypoint_policy)
+    assert all(v.dtype == torch.float16 for v in torch.load(dest, weights_only=False)["net"].values())
+    again = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", keypoint_net=dest, variations=1, episodes_per_variation=2))
+    assert again["success_rate"] == record["held_out_success"]
+    assert again["results"] == json.loads((dest.parent / record["evaluation"]).read_text())["results"]
 
 
 def test_an_off_object_cell_targets_what_the_cell_sees_not_the_object():
