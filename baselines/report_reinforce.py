@@ -16,7 +16,8 @@ episode's keypoint, in the object frame, against the frozen policy's own keypoin
 ground-truth point it was trained with, e.g. the door's ``handle_top``) on the same variation.
 ``landscape_<name>.png`` plots the training episodes' success by that distance, and the
 sampled keypoints' mean distance per iteration by seed (falling: ψθ moving toward the point
-the policy works from); ``summary.json``'s ``landscape`` has the binned success
+the policy works from), with the greedy keypoint's on the held-out variations at each
+evaluation; ``summary.json``'s ``landscape`` has the binned success and those distances
 (:func:`keypoint_landscape`).
 """
 
@@ -94,12 +95,12 @@ def read_episodes(run: Path) -> list[dict]:
     return [json.loads(line) for line in log.read_text().splitlines() if line] if log.exists() else []
 
 
-def reference_points(state: dict, variations) -> dict[int, np.ndarray]:
+def reference_points(state: dict, variations, split: str = "train") -> dict[int, np.ndarray]:
     """The frozen policy's own keypoint (``policy_meta["keypoints"]``: ``ground_truth:<name>`` or
-    ``jittered:<name>``) in the object frame of each train variation of the run's group, m."""
+    ``jittered:<name>``) in the object frame of each ``split`` variation of the run's group, m."""
     cfg, meta = state["config"], state["policy_meta"]
     name = str(meta["keypoints"]).split(":", 1)[1]
-    specs = load_variations(task(cfg["env_id"]).task, "train", cfg.get("handle_family") or "default")
+    specs = load_variations(task(cfg["env_id"]).task, split, cfg.get("handle_family") or "default")
     out = {}
     for v in sorted(set(variations)):
         geom = assets.generate(specs[v])
@@ -112,10 +113,37 @@ def reference_points(state: dict, variations) -> dict[int, np.ndarray]:
     return out
 
 
+def _binned(dist: list[float], success: list[bool]) -> list[dict]:
+    dist_a, succ_a = np.asarray(dist), np.asarray(success, dtype=bool)
+    bins = []
+    for lo, hi in zip(DISTANCE_BINS[:-1], DISTANCE_BINS[1:]):
+        inside = (dist_a >= lo) & (dist_a < hi)
+        if inside.any():
+            bins.append({"from_m": lo, "to_m": None if hi == float("inf") else hi, "episodes": int(inside.sum()),
+                         "success": round(float(succ_a[inside].mean()), 4)})
+    return bins
+
+
+def held_out_distances(state: dict) -> list[dict]:
+    """Per held-out evaluation that recorded its keypoints in the object frame: the greedy
+    keypoints' mean distance (m) from the frozen policy's own on the test variations, and the success."""
+    out = []
+    for ev in state.get("evals", []):
+        res = [r for r in ev.get("results", []) if r.get("point_object") is not None]
+        if not res:
+            continue
+        ref = reference_points(state, [r["variation"] for r in res], split="test")
+        d = [float(np.linalg.norm(np.asarray(r["point_object"]) - ref[r["variation"]])) for r in res]
+        out.append({"iteration": ev["iteration"], "success": round(float(np.mean([r["success"] for r in res])), 4),
+                    "mean_distance_m": round(float(np.mean(d)), 4), "within_2cm": round(float(np.mean(np.asarray(d) < 0.02)), 4)})
+    return out
+
+
 def keypoint_landscape(seeds: dict[int, tuple[dict, list[dict]]]) -> dict | None:
     """Training episodes' success by the distance (m) of their keypoint from the frozen policy's
     own, over all seeds given as ``{seed: (state, episode lines)}``; also each seed's mean
-    distance per iteration. None when no seed has logged episodes."""
+    distance per iteration, and its held-out evaluations' (:func:`held_out_distances`). None when
+    no seed has logged episodes."""
     dist, success, by_iter = [], [], {}
     for k, (state, lines) in seeds.items():
         lines = [ln for ln in lines if all(p is not None for p in ln["point_object"])]
@@ -130,16 +158,11 @@ def keypoint_landscape(seeds: dict[int, tuple[dict, list[dict]]]) -> dict | None
             by_iter[k].append((ln["iteration"], float(np.mean(d))))
     if not dist:
         return None
-    dist_a, succ_a = np.asarray(dist), np.asarray(success)
-    bins = []
-    for lo, hi in zip(DISTANCE_BINS[:-1], DISTANCE_BINS[1:]):
-        inside = (dist_a >= lo) & (dist_a < hi)
-        if inside.any():
-            bins.append({"from_m": lo, "to_m": None if hi == float("inf") else hi, "episodes": int(inside.sum()),
-                         "success": round(float(succ_a[inside].mean()), 4)})
     name = str(next(iter(seeds.values()))[0]["policy_meta"]["keypoints"]).split(":", 1)[1]
-    return {"reference": name, "episodes": len(dist), "success": round(float(succ_a.mean()), 4), "by_distance": bins,
-            "mean_distance_by_iteration": {k: [[i, round(d, 4)] for i, d in v] for k, v in by_iter.items()}}
+    held_out = {k: h for k, (state, _) in seeds.items() if (h := held_out_distances(state))}
+    return {"reference": name, "episodes": len(dist), "success": round(float(np.mean(success)), 4), "by_distance": _binned(dist, success),
+            "mean_distance_by_iteration": {k: [[i, round(d, 4)] for i, d in v] for k, v in by_iter.items()},
+            "held_out": held_out}
 
 
 def plot_landscape(name: str, land: dict, path: Path, smooth: int) -> None:
@@ -159,7 +182,11 @@ def plot_landscape(name: str, land: dict, path: Path, smooth: int) -> None:
     left.set_ylim(0, 1.05)
     for k, pts in land["mean_distance_by_iteration"].items():
         it, d = np.array(pts).T
-        right.plot(it[len(it) - len(_smooth(d, smooth)):], _smooth(d, smooth) * 100, label=f"seed {k}")
+        line, = right.plot(it[len(it) - len(_smooth(d, smooth)):], _smooth(d, smooth) * 100, label=f"seed {k}")
+        held = land.get("held_out", {}).get(k, [])
+        if held:  # the greedy keypoint on the held-out variations
+            right.plot([h["iteration"] for h in held], [h["mean_distance_m"] * 100 for h in held], "o", color=line.get_color(),
+                       label=f"seed {k}, greedy, held-out")
     right.set_xlabel("iteration")
     right.xaxis.set_major_locator(plt.MaxNLocator(integer=True))
     right.set_ylabel(f"sampled keypoints' mean distance (cm, smoothed {smooth})", fontsize=8)

@@ -273,7 +273,8 @@ def evaluate_pool(args: Args, pool: RolloutPool, net: KeypointNet, variations, s
     specs = [EpisodeSpec(seed=seed + int(v), sample_seed=0, split="test", variation=int(v)) for v in variations]
     res = pool.run(net, specs, mode="greedy", grad=False)
     results = [{"variation": e["variation"], "success": e["success"], "return": round(e["return"], 3), "steps": e["steps"],
-                "cell": e["cell"], "on_object": e["on_object"], "point": e["point"]} for e in res.episodes]
+                "cell": e["cell"], "on_object": e["on_object"], "point": e["point"], "point_object": e.get("point_object")}
+               for e in res.episodes]
     return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
 
 
@@ -406,7 +407,8 @@ def main(args: Args) -> Path:
             bar.set_postfix(ret=entry["mean_return"], succ=entry["success"], s=entry["seconds"])
             if (it + 1) % args.eval_every == 0 or it + 1 == args.iterations:
                 res = evaluate_pool(args, pool, net, range(args.eval_variations), seed=args.seed)
-                state["evals"].append({"iteration": it + 1, "success_rate": res["success_rate"], "wall_s": round(time.time() - t_start, 1)})
+                state["evals"].append({"iteration": it + 1, "success_rate": res["success_rate"], "wall_s": round(time.time() - t_start, 1),
+                                       "results": res["results"]})
                 writer.add_scalar("eval/success_rate", res["success_rate"], it + 1)
             state["iteration"] = it + 1
             state["wall_s"] = round(time.time() - t_start, 1)

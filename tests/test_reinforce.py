@@ -238,6 +238,8 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     land = s["landscape"]  # from the run's episodes.jsonl: its 2 × 2 training episodes
     assert land["reference"] == "top_center_2" and land["episodes"] == 4 and sum(b["episodes"] for b in land["by_distance"]) == 4
     assert [i for i, _ in land["mean_distance_by_iteration"][0]] == [1, 2]
+    held = land["held_out"][0]  # the evaluation at iteration 2: its greedy keypoint on the held-out block
+    assert [h["iteration"] for h in held] == [2] and held[0]["success"] == final["eval"]["success_rate"] and held[0]["mean_distance_m"] < 0.2
     assert (tmp_path / "report" / f"landscape_{case}.png").stat().st_size > 1000
 
 
@@ -256,6 +258,13 @@ def test_keypoint_landscape_bins_success_by_the_distance_from_the_policys_own_ke
     assert [(b["from_m"], b["to_m"], b["episodes"], b["success"]) for b in land["by_distance"]] == [
         (0.0, 0.02, 1, 1.0), (0.02, 0.04, 1, 1.0), (0.04, 0.06, 1, 0.0), (0.08, 0.12, 1, 0.0)]
     assert land["mean_distance_by_iteration"][0] == [[1, round((0.01 + 0.03 + 0.09) / 3, 4)], [2, 0.05]]
+    assert land["held_out"] == {}  # no evaluation recorded its keypoints
+    test_ref = report_reinforce.reference_points(state, [2], split="test")[2]
+    evals = [{"iteration": 25, "success_rate": 0.5, "results": [
+        {"variation": 2, "success": True, "point_object": list(test_ref + [0.0, 0.01, 0.0])},
+        {"variation": 2, "success": False, "point_object": list(test_ref + [0.0, 0.05, 0.0])}]}]
+    land = report_reinforce.keypoint_landscape({0: ({**state, "evals": evals}, lines)})
+    assert land["held_out"] == {0: [{"iteration": 25, "success": 0.5, "mean_distance_m": 0.03, "within_2cm": 0.5}]}
     assert report_reinforce.keypoint_landscape({0: (state, [])}) is None
     with pytest.raises(ValueError, match="keypoint 'top_center_2' is none of this task's"):
         report_reinforce.reference_points({**state, "policy_meta": {"keypoints": "ground_truth:top_center_2"}}, [3])
