@@ -43,17 +43,14 @@ class Policy:
 
 @dataclass
 class KeypointNet:
-    """Ship a finished REINFORCE run's final.pt as assets/reinforce/<env id>[-<family>].pt
-    (or, with --resume-point, an unfinished run's latest checkpoint, evaluated as shipped)."""
+    """Ship a REINFORCE run's ψθ as assets/reinforce/<env id>[-<family>].pt: a finished run's final.pt, or with --resume-point its latest checkpoint."""
 
     run: Path
     """a train_keypoints_reinforce run folder (finished, or unfinished with --resume-point)"""
     policy: Path
     """the shipped frozen policy it was trained with"""
     resume_point: bool = False
-    """ship the run's checkpoints/latest.pt (the run goes on): the shipped copy is evaluated on the
-    held-out variations (``episodes_per_variation`` each, greedy keypoint, the run's action mode)
-    and that evaluation, written beside it as ``<name>.eval.json``, is its held-out success"""
+    """ship the run's checkpoints/latest.pt (the run goes on), evaluated as shipped on the held-out variations (<name>.eval.json)"""
     episodes_per_variation: int = 3
     variations: int = 15
     """--resume-point: the held-out variations evaluated (the first N of the test split)"""
