@@ -95,11 +95,16 @@ def read_episodes(run: Path) -> list[dict]:
     return [json.loads(line) for line in log.read_text().splitlines() if line] if log.exists() else []
 
 
+def policy_keypoint(state: dict) -> str:
+    """The name of the frozen policy's own keypoint (``policy_meta["keypoints"]``:
+    ``ground_truth:<name>`` or ``jittered:<name>``)."""
+    return str(state["policy_meta"]["keypoints"]).split(":", 1)[1]
+
+
 def reference_points(state: dict, variations, split: str = "train") -> dict[int, np.ndarray]:
-    """The frozen policy's own keypoint (``policy_meta["keypoints"]``: ``ground_truth:<name>`` or
-    ``jittered:<name>``) in the object frame of each ``split`` variation of the run's group, m."""
-    cfg, meta = state["config"], state["policy_meta"]
-    name = str(meta["keypoints"]).split(":", 1)[1]
+    """The frozen policy's own keypoint (:func:`policy_keypoint`) in the object frame of each
+    ``split`` variation of the run's group, m."""
+    cfg, name = state["config"], policy_keypoint(state)
     specs = load_variations(task(cfg["env_id"]).task, split, cfg.get("handle_family") or "default")
     out = {}
     for v in sorted(set(variations)):
@@ -158,7 +163,7 @@ def keypoint_landscape(seeds: dict[int, tuple[dict, list[dict]]]) -> dict | None
             by_iter[k].append((ln["iteration"], float(np.mean(d))))
     if not dist:
         return None
-    name = str(next(iter(seeds.values()))[0]["policy_meta"]["keypoints"]).split(":", 1)[1]
+    name = policy_keypoint(next(iter(seeds.values()))[0])
     held_out = {k: h for k, (state, _) in seeds.items() if (h := held_out_distances(state))}
     return {"reference": name, "episodes": len(dist), "success": round(float(np.mean(success)), 4), "by_distance": _binned(dist, success),
             "mean_distance_by_iteration": {k: [[i, round(d, 4)] for i, d in v] for k, v in by_iter.items()},

@@ -128,11 +128,13 @@ def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episo
         state_path, latest = run / "state.json", run / "checkpoints" / "latest.pt"
         if not state_path.exists() or not latest.exists():
             raise FileNotFoundError(f"{run}: --resume-point needs a REINFORCE run's state.json and checkpoints/latest.pt")
-        state = json.loads(state_path.read_text())
-        cfg, saved = state["config"], torch.load(latest, weights_only=False)
-        ck = {"net": saved["net"], "num_keypoints": saved["num_keypoints"], "iterations": saved["iteration"],
-              **{k: cfg[k] for k in ("env_id", "handle_family", "object_cells", "sampled_actions")}}
-        record = {"env_id": cfg["env_id"], "handle_family": cfg["handle_family"], "seed": cfg["seed"], "iterations": saved["iteration"],
+        import evaluate_keypoints
+
+        cfg = json.loads(state_path.read_text())["config"]
+        # the settings a resume point is evaluated under, from its run's state.json; without the optimiser's state
+        ck = {k: v for k, v in evaluate_keypoints.run_settings(latest, torch.load(latest, weights_only=False)).items()
+              if k not in ("opt", "sched", "baseline", "iteration")}
+        record = {"env_id": cfg["env_id"], "handle_family": cfg["handle_family"], "seed": cfg["seed"], "iterations": ck["iterations"],
                   "of_iterations": cfg["iterations"], "unfinished": True}
     else:
         _finished(run)
@@ -146,8 +148,6 @@ def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episo
     dest.parent.mkdir(parents=True, exist_ok=True)
     torch.save(ck, dest)
     if resume_point:  # the number that goes with the file is the shipped (fp16) copy's own
-        import evaluate_keypoints
-
         ev = evaluate_keypoints.main(evaluate_keypoints.Args(env_id=ck["env_id"], handle_family=ck["handle_family"], keypoint_net=dest,
                                                              variations=variations, episodes_per_variation=episodes_per_variation,
                                                              out=dest.with_name(f"{name}.eval.json")))

@@ -219,10 +219,8 @@ EPISODE_COLUMNS = ("variation", "cell", "on_object", "point_object", "success", 
 def episode_record(episodes: list[dict]) -> dict:
     """An iteration's training episodes, column-wise (:data:`EPISODE_COLUMNS`): which train
     variation, which cell (on the object or not), the cell's point in the object frame (m, at
-    reset), the outcome. What
-    ``report_reinforce.py`` maps where on the object a keypoint works from."""
-    rnd = {"return": lambda x: round(x, 3)}
-    return {k: [rnd.get(k, lambda x: x)(e.get(k)) for e in episodes] for k in EPISODE_COLUMNS}
+    reset), the outcome: what ``report_reinforce.py`` maps where on the object a keypoint works from."""
+    return {k: [round(e[k], 3) if k == "return" else e.get(k) for e in episodes] for k in EPISODE_COLUMNS}
 
 
 def append_episodes(path: Path, iteration: int, record: dict) -> None:
