@@ -67,7 +67,7 @@ DEFAULT_EVALS_PER_RUN = 10
 DEFAULT_MIN_EVAL_EVERY = 25_000
 #: Settings of a run that --resume must not change (a run folder holds one configuration).
 RESUME_FIXED = ("method", "rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef", "learning_rate", "keypoints",
-                "priority_levels", "handle_families")
+                "priority_levels", "handle_families", "train_variations")
 #: Fields whose default is the task's preset: left out (None) when an Args is made, they are
 #: filled in from the registry (a config.json written before that holds None for them, too).
 TASK_PRESET_FIELDS = ("total_steps", "priority_levels", "ent_coef", "learning_rate")
@@ -100,6 +100,8 @@ class Args:
     """keypoint provider of the held-out evaluations (unset: --keypoints)"""
     handle_families: tuple[str, ...] = ()
     """door: env process i trains on handle family i mod n, evaluations run on each (unset: the default family)"""
+    train_variations: tuple[int, ...] = ()
+    """training-split indices the training envs draw from (unset: all); an index given k times is drawn k times as often"""
     priority_levels: int = None  # type: ignore[assignment]
     """TAC methods: controllers composed per step (preset: the task's)"""
     ent_coef: float = None  # type: ignore[assignment]
@@ -211,6 +213,7 @@ def _validate(args: Args) -> int:
     if args.handle_families and (args.sim_backend != "physx_cpu" or args.num_envs % len(args.handle_families)):
         raise ValueError(f"--handle-families {list(args.handle_families)}: needs CPU env processes, --num-envs a multiple of "
                          f"{len(args.handle_families)} (one process per family or more), not {args.num_envs} on {args.sim_backend}")
+    check_train_variations(args.env_id, args.train_variations, args.handle_families)
     if args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
@@ -418,6 +421,21 @@ def make_model(args: Args, venv, algo=None, tensorboard_log: str | None = None):
     )
 
 
+def check_train_variations(env_id: str, indices: tuple[int, ...], handle_families: tuple[str, ...] = ()) -> None:
+    """--train-variations must name indices of the task's training split (of every handle
+    family it trains on); ValueError naming the bad index and the allowed range."""
+    from tac_maniskill.assets.variations import load_variations
+
+    if not indices:
+        return
+    t = task(env_id)
+    for group in handle_families or (t.default_group,):
+        n = len(load_variations(t.task, "train", group))
+        bad = [i for i in indices if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n]
+        if bad:
+            raise ValueError(f"--train-variations {bad[0]!r}: allowed indices of {env_id}'s {group} training split, ints in [0, {n - 1}]")
+
+
 def _check_resume_config(args: Args, out: Path, venv) -> None:
     """--resume continues the configuration the run folder holds; a changed setting is refused
     (settings a run from before they existed did not record are not checked; None for a task
@@ -487,6 +505,8 @@ def _train(args: Args) -> Path:
                       priority_levels=args.priority_levels)
     if args.record_actions is not None:
         env_kwargs["action_log"] = str(args.record_actions)
+    if args.train_variations:
+        env_kwargs["variation_pool"] = tuple(args.train_variations)
     if args.sim_backend == "physx_cuda":
         from tac_maniskill.rl.envs import make_batched_vec_env
 

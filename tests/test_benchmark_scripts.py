@@ -55,3 +55,19 @@ def test_an_unknown_reinforce_case_is_refused():
     res = subprocess.run(["bash", str(ROOT / "benchmark" / "reinforce_keypoints.sh"), "door_config_c"], env={"PY": "echo", "PATH": "/usr/bin:/bin"},
                          capture_output=True, text=True)
     assert res.returncode == 2 and "door_config_c" in res.stderr and "door_config_a" in res.stderr
+
+
+@pytest.mark.parametrize("case", ["block", "door"])
+def test_the_frozen_policy_fine_tunes_parse_and_start_from_shipped_policies(case):
+    (run,) = commands("frozen_policies.sh", case)
+    assert run[0] == "baselines/train_ppo.py"
+    args = train_ppo.cli(run[1:])
+    assert args.resume and args.init_from is not None and (ROOT / args.init_from).is_file()
+    if case == "block":
+        from tac_maniskill.assets.variations import load_variations
+
+        deep = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[0] >= 0.13 and s.size[2] >= 0.13]
+        assert sorted(set(args.train_variations)) == list(range(100))  # every training block stays in the draw
+        assert all(args.train_variations.count(i) == (5 if i in deep else 1) for i in range(100))
+    else:
+        assert args.handle_families == ("config_a", "config_b") and args.num_envs == 2

@@ -116,6 +116,27 @@ def test_variation_and_split_errors(env_id):
         make(env_id, split="test", variation="3")
 
 
+def test_variation_pool_draws_only_its_indices_and_weights_repeats():
+    env = make("TAC-BlockTumble-v1", variation_pool=(3, 7, 7, 7))
+    drawn = []
+    for seed in range(12):
+        env.reset(seed=seed)
+        drawn.append(int(env.unwrapped.variation_idx[0]))
+        assert env.unwrapped.episode_specs[0] == env.unwrapped.specs[drawn[-1]]
+    env.close()
+    assert set(drawn) == {3, 7}
+    assert drawn.count(7) > drawn.count(3)
+
+
+def test_variation_pool_errors():
+    with pytest.raises(ValueError, match=r"variation_pool=\(3, 100\) for the train split .*\[0, 99\]"):
+        make("TAC-BlockTumble-v1", variation_pool=(3, 100))
+    with pytest.raises(ValueError, match=r"variation_pool=\(\) .*non-empty"):
+        make("TAC-BlockTumble-v1", variation_pool=())
+    with pytest.raises(ValueError, match="give one"):
+        make("TAC-BlockTumble-v1", variation=2, variation_pool=(3,))
+
+
 def test_door_handle_family_error():
     with pytest.raises(ValueError, match="config_a"):
         make("TAC-DoorOpen-v1", handle_family="wooden")

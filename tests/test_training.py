@@ -373,6 +373,34 @@ def test_handle_families_train_one_process_per_family_and_evaluate_each(tmp_path
     assert json.loads((out / "config.json").read_text())["handle_families"] == ["simple", "config_a"]
 
 
+def test_train_variations_reach_every_training_env_and_are_recorded(tmp_path, monkeypatch):
+    pools = []
+    real_factory = train_ppo.env_factory
+
+    def factory(**kw):
+        pools.append(kw.get("variation_pool"))
+        return real_factory(**kw)
+
+    monkeypatch.setattr(train_ppo, "env_factory", factory)
+    out = train_ppo.main(small_args(tmp_path, train_variations=(4, 9), num_envs=2, total_steps=240, eval_every=240, eval_sampled=False))
+    assert pools == [(4, 9), (4, 9)]
+    assert json.loads((out / "config.json").read_text())["train_variations"] == [4, 9]
+
+    class Venv:
+        def close(self):
+            pass
+
+    train_ppo._check_resume_config(small_args(tmp_path, train_variations=(4, 9)), out, Venv())
+    with pytest.raises(ValueError, match=r"it was run with train_variations=\[4, 9\], not \(4,\)"):
+        train_ppo._check_resume_config(small_args(tmp_path, train_variations=(4,)), out, Venv())
+
+
+def test_train_variations_bad_index_names_the_allowed_range(tmp_path):
+    with pytest.raises(ValueError, match=r"--train-variations 100: allowed indices of TAC-ButtonPress-v1's default training split, ints in \[0, 99\]"):
+        train_ppo.main(small_args(tmp_path, train_variations=(1, 100)))
+    assert not any(tmp_path.rglob("state.json"))
+
+
 def test_handle_families_bad_inputs(tmp_path):
     door = dict(env_id="TAC-DoorOpen-v1", method="tac_keypoints_axes", keypoints="ground_truth")
     with pytest.raises(ValueError, match="--handle-families is only for TAC-DoorOpen-v1"):

@@ -7,7 +7,10 @@ dense reward made of named terms computed from per-step measures (``_measures``)
 in ``info["reward_<term>"]`` and the dense reward is their sum.
 
 Variations: ``split`` ("train" | "test"), ``variation`` (None: sample one from the split at
-every reset, which rebuilds the scene; an int: always that index), and for the door
+every reset, which rebuilds the scene; an int: always that index), ``variation_pool`` (with
+``variation`` None: the indices a reset draws from, uniformly, instead of the whole split; an
+index given k times is drawn k times as often, e.g. to oversample the hard part of the training
+split), and for the door
 ``handle_family`` (a variation group, see ``tac_maniskill.assets.variations``). With a seed,
 the same variation and initial state come back.
 
@@ -87,6 +90,7 @@ class TACBaseEnv(BaseEnv):
         split: str = "train",
         variation: int | None = None,
         variation_group: str | None = None,
+        variation_pool: tuple[int, ...] | list[int] | None = None,
         robot_init_qpos_noise: float = 0.02,
         **kwargs,
     ):
@@ -103,6 +107,7 @@ class TACBaseEnv(BaseEnv):
                 )
             variation = int(variation)
         self.fixed_variation = variation
+        self.variation_pool = self._check_variation_pool(variation_pool, variation, split)
         self.robot_init_qpos_noise = robot_init_qpos_noise
         if kwargs.get("control_mode") is None:  # absent or None (what ManiSkill's scripts pass without the flag)
             kwargs["control_mode"] = DEFAULT_CONTROL_MODE
@@ -113,6 +118,18 @@ class TACBaseEnv(BaseEnv):
         super().__init__(*args, robot_uids=robot_uids, **kwargs)
         if render_utils.can_render(self._render_device):
             keep_renderer(self._render_device)
+
+    def _check_variation_pool(self, pool, variation, split: str) -> np.ndarray | None:
+        if pool is None:
+            return None
+        if variation is not None:
+            raise ValueError(f"variation={variation!r} and variation_pool={pool!r}: give one (a fixed index or the indices to draw from)")
+        idx = np.asarray(list(pool))
+        n = len(self.specs)
+        if idx.size == 0 or idx.dtype.kind not in "iu" or idx.min() < 0 or idx.max() >= n:
+            raise ValueError(f"variation_pool={pool!r} for the {split} split of {self.TASK}/{self.variation_group}: "
+                             f"allowed a non-empty list of ints in [0, {n - 1}]")
+        return idx.astype(np.int64)
 
     # ------------------------------------------------------------------ gymnasium spec
     # ``gym.make`` gives the env a spec whose id is the registered one, without the module part
@@ -152,6 +169,8 @@ class TACBaseEnv(BaseEnv):
         self.table_scene.build()
         if self.fixed_variation is not None:
             idx = np.full(self.num_envs, self.fixed_variation)
+        elif self.variation_pool is not None:
+            idx = self.variation_pool[np.asarray(self._batched_episode_rng.randint(0, len(self.variation_pool)))]
         else:
             idx = np.asarray(self._batched_episode_rng.randint(0, len(self.specs)))
         self.variation_idx = torch.as_tensor(idx, device=self.device)

@@ -170,11 +170,15 @@ def make_policy_env(
     handle_family: str | None = None,
     reward_mode: str = "dense",
     action_log: str | None = None,
+    variation_pool: tuple[int, ...] | None = None,
 ) -> gym.Env:
     """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method
     (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`; ``action_log``: an ``.npz``
-    path that receives the simulator-level actions when the env is closed, :class:`ActionLog`)."""
+    path that receives the simulator-level actions when the env is closed, :class:`ActionLog`;
+    ``variation_pool``: the split's indices a reset draws from, the task env's ``variation_pool``)."""
     kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode)
+    if variation_pool:
+        kwargs["variation_pool"] = tuple(variation_pool)
     if variation is None:
         kwargs["reconfiguration_freq"] = TRAIN_RECONFIGURE_EVERY
     env = gym.make(env_id, **kwargs)
@@ -202,13 +206,14 @@ def make_batched_vec_env(
     hold_steps: int = HOLD_STEPS,
     priority_levels: int | None = None,
     reward_mode: str = "dense",
+    variation_pool: tuple[int, ...] | None = None,
 ):
     """``num_envs`` envs simulated in one batched ManiSkill env (GPU simulation) as an SB3
     VecEnv (:class:`tac_maniskill.rl.vec_env.BatchedVecEnv`), for one method: the batched counterpart of
     ``num_envs`` :func:`make_policy_env` processes, in SB3's ``VecMonitor`` (episode returns,
     lengths and ``success``, as ``env_factory``'s ``Monitor``). Each parallel scene draws its own training
     variation once, when the env is built (a partial reset cannot rebuild scenes, so there is
-    no reconfiguration); every reset draws a new pose. ``physx_cpu`` allows ``num_envs=1``
+    no reconfiguration; from ``variation_pool`` if given); every reset draws a new pose. ``physx_cpu`` allows ``num_envs=1``
     only (ManiSkill's CPU simulator runs one scene per process)."""
     from stable_baselines3.common.vec_env import VecMonitor
 
@@ -219,6 +224,8 @@ def make_batched_vec_env(
     if num_envs < 1 or (sim_backend == "physx_cpu" and num_envs != 1):
         raise ValueError(f"num_envs={num_envs}: allowed >= 1 with physx_cuda, 1 with physx_cpu (use make_policy_env processes on a CPU)")
     kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
+    if variation_pool:
+        kwargs["variation_pool"] = tuple(variation_pool)
     env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
     env = HoldAction(env, hold_steps) if method == "ee_space" else _tac_env(env, env_id, method, keypoints, priority_levels, hold_steps)
     return VecMonitor(BatchedVecEnv(env, info_keys=tuple(task(env_id).progress_measures)), info_keywords=("success",))

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Fine-tunes of the frozen single-keypoint policies of the REINFORCE runs toward their
+# ground-truth bounds (results/reinforce/frozen_block_policy, results/reinforce/frozen_door_policy):
+#
+#   bash benchmark/frozen_policies.sh block   # the fine-tuned block policy, 40k more PPO steps with the
+#                                             #   deep-and-tall training blocks drawn ~half the time
+#   bash benchmark/frozen_policies.sh door    # the two-level robust door clone, 50k PPO steps on
+#                                             #   config_a and config_b (one env process each)
+#
+# Both --resume, so a re-run continues from the last checkpoint. Then the 45-episode bound
+# (3 episodes per held-out variation) of each final policy, with the ground-truth keypoint:
+#
+#   python baselines/evaluate.py --env-id TAC-BlockTumble-v1 --checkpoint runs/frozen_block/TAC-BlockTumble-v1/single_top_center_2_finetune_deep/seed0/final.zip \
+#       --keypoints ground_truth:top_center_2 --out F.json
+#   python baselines/evaluate.py --env-id TAC-DoorOpen-v1 --handle-family config_a --no-deterministic --keypoints ground_truth:handle_top \
+#       --checkpoint runs/frozen_door/TAC-DoorOpen-v1/single_jitter_ab_robust2L_finetune/seed0/final.zip --out F.json
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PY:-.venv/bin/python}
+case=${1:-block}
+"$PY" baselines/run_archive.py restore   # a fresh clone continues the committed resume points
+
+# the fine-tunes' shared PPO settings: 4 x n_steps samples an update in minibatches of 80, a small
+# step, no entropy bonus, raw observations (the starting policies were trained without scaling)
+common=(--method tac_keypoints_axes --priority-levels 2 --ent-coef 0 --learning-rate 1e-4 --rollout-envs 4 --minibatch-size 80
+        --obs-norm none --seed 0 --resume)
+
+case $case in
+  block)
+    # the training blocks at least 13 cm deep and 13 cm tall (16 of the 100; size[0] and size[2] >= 0.13
+    # in assets/variations/block_tumble.json), where the policy tips the block onto its hand and
+    # holds it there, given 4 extra draws each: 80 of every 164 resets
+    deep="6 10 12 16 22 24 31 36 40 43 45 51 53 62 65 95"
+    pool="$(seq -s ' ' 0 99) $deep $deep $deep $deep"
+    "$PY" baselines/train_ppo.py --env-id TAC-BlockTumble-v1 "${common[@]}" --keypoints ground_truth:top_center_2 \
+        --init-from assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip --train-variations $pool \
+        --exp-name single_top_center_2_finetune_deep --run-dir runs/frozen_block --total-steps 40000 --num-envs 1 --eval-every 10000 ;;
+  door)
+    "$PY" baselines/train_ppo.py --env-id TAC-DoorOpen-v1 "${common[@]}" --keypoints jittered:handle_top --eval-keypoints ground_truth:handle_top \
+        --handle-families config_a config_b --init-from assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip \
+        --exp-name single_jitter_ab_robust2L_finetune --run-dir runs/frozen_door --total-steps 50000 --num-envs 2 --eval-every 25000 --checkpoint-every 5000 ;;
+  *)
+    echo "unknown case $case: allowed block, door" >&2; exit 2 ;;
+esac
