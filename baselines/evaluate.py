@@ -9,7 +9,8 @@ another task or with another method is an error. A checkpoint without such metad
 when not the task's default). Before any rollout the policy's observation and action spaces are
 checked against the env's; a mismatch is an error naming the task and method the checkpoint
 fits. Writes JSON with ``env_id``, ``method``, ``seed``, ``success_rate`` and per-variation
-results; ``--video`` writes an MP4 of the first episode.
+results; ``--video`` writes an MP4 of the first episode. ``--split train --variation-ids 4 9``
+runs chosen training variations instead (e.g. to see which of them a policy fails).
 
 ``--variation-group`` picks the task's group of held-out variations (button and block:
 ``default`` or ``varied``; the door: ``simple``, ``complex``, ``config_a``, ``config_b``,
@@ -24,7 +25,7 @@ import contextlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Literal, Optional
 
 import tyro
 
@@ -55,6 +56,10 @@ class Args:
     """the task's group of held-out variations: button and block default (the default) or varied;
     the door as --handle-family"""
     seed: int = 0
+    split: Literal["test", "train"] = "test"
+    """the held-out test variations (default) or, with train, training variations"""
+    variation_ids: tuple[int, ...] = ()
+    """evaluate these variation indices of the split instead of the first --variations"""
     video: Optional[Path] = None
     deterministic: bool = True
     """the policy's most likely action (default) or, with --no-deterministic, actions sampled
@@ -77,6 +82,19 @@ def variation_group(env_id: str, handle_family: Optional[str], group: Optional[s
     if group is not None and group not in TASK_GROUPS[t.task]:
         raise ValueError(f"variation group {group!r} for {env_id}: allowed {list(TASK_GROUPS[t.task])}")
     return group
+
+
+def check_variation_ids(env_id: str, split: str, group: Optional[str], ids: tuple[int, ...]) -> list[int]:
+    """``ids`` as a list, each checked to be an index of ``env_id``'s ``split`` in ``group``
+    (None: the task's default); ValueError naming the bad index and the allowed range."""
+    from tac_maniskill.assets.variations import load_variations
+
+    t = task(env_id)
+    n = len(load_variations(t.task, split, group or t.default_group))
+    for i in ids:
+        if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n:
+            raise ValueError(f"--variation-ids {i!r}: allowed indices of {env_id}'s {split} split, ints in [0, {n - 1}]")
+    return list(ids)
 
 
 @contextlib.contextmanager
@@ -125,6 +143,7 @@ def main(args: Args) -> dict:
         raise ValueError(f"checkpoint {args.checkpoint} was trained with method {meta['method']!r}, not {method!r}")
     if args.episodes_per_variation < 1 or not 1 <= args.variations <= 15:
         raise ValueError("episodes_per_variation must be >= 1 and variations in [1, 15]")
+    variations = check_variation_ids(args.env_id, args.split, group, args.variation_ids) or range(args.variations)
     keypoints = args.keypoints or meta.get("keypoints") or "ground_truth"  # runs before the field was recorded used ground truth
     levels = meta.get("priority_levels")
     if args.priority_levels is not None:
@@ -142,11 +161,11 @@ def main(args: Args) -> dict:
     door = task(args.env_id).task == "door_open"
     groups = contextlib.nullcontext() if door or group is None else env_default_kwargs(args.env_id, variation_group=group)
     with groups:
-        res = evaluate_policy(model, args.env_id, method, range(args.variations), args.episodes_per_variation, seed=args.seed,
+        res = evaluate_policy(model, args.env_id, method, variations, args.episodes_per_variation, seed=args.seed, split=args.split,
                               deterministic=args.deterministic, keypoints=keypoints, priority_levels=levels,
                               handle_family=group if door else None, video_path=args.video, progress=True)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
-           "handle_family": group if door else None, "variation_group": group or task(args.env_id).default_group,
+           "handle_family": group if door else None, "variation_group": group or task(args.env_id).default_group, "split": args.split,
            "keypoints": keypoints, "deterministic": args.deterministic, **res}
     print(f"{args.env_id} {method} ({'deterministic' if args.deterministic else 'sampled'} actions): "
           f"success {res['success_rate']:.3f} over {len(res['results'])} episodes")

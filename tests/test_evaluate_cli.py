@@ -139,3 +139,28 @@ def test_unknown_variation_group_names_the_allowed_ones(policies, monkeypatch):
     with pytest.raises(ValueError, match="name different groups"):
         evaluate.main(evaluate.Args(env_id="TAC-DoorOpen-v1", checkpoint=policies["door_as_button"], handle_family="varied",
                                     variation_group="simple"))
+
+
+def test_training_variations_by_index_reach_the_episodes(policies, monkeypatch):
+    import tac_maniskill.rl.evaluation as evaluation
+    from tac_maniskill.assets.variations import load_variations
+
+    made = []
+    real = evaluation.make_policy_env
+
+    def spy(**kw):
+        made.append((kw["split"], kw["variation"]))
+        return real(**kw)
+
+    monkeypatch.setattr(evaluation, "make_policy_env", spy)
+    res = evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="tac_manual",
+                                      split="train", variation_ids=(42, 7), episodes_per_variation=1))
+    assert made == [("train", 42), ("train", 7)]
+    assert [r["variation"] for r in res["results"]] == [42, 7] and res["split"] == "train"
+    assert len(load_variations("button_press", "train")) > 42
+
+
+def test_a_variation_id_outside_the_split_is_refused_before_any_rollout(policies, monkeypatch):
+    _no_rollout(monkeypatch)
+    with pytest.raises(ValueError, match=r"--variation-ids 15: allowed indices of TAC-ButtonPress-v1's test split, ints in \[0, 14\]"):
+        evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="tac_manual", variation_ids=(3, 15)))
