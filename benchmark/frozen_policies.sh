@@ -4,6 +4,7 @@
 #
 #   bash benchmark/frozen_policies.sh block   # the fine-tuned block policy, 40k more PPO steps with the
 #                                             #   deep-and-tall training blocks drawn ~half the time
+#   bash benchmark/frozen_policies.sh block_lr3e-4   # the same with a 3x larger step (learning rate 3e-4)
 #   bash benchmark/frozen_policies.sh door    # the two-level robust door clone, 50k PPO steps on
 #                                             #   config_a and config_b (one env process each)
 #
@@ -22,11 +23,12 @@ case=${1:-block}
 
 # the fine-tunes' shared PPO settings: 4 x n_steps samples an update in minibatches of 80, a small
 # step, no entropy bonus, raw observations (the starting policies were trained without scaling)
-common=(--method tac_keypoints_axes --priority-levels 2 --ent-coef 0 --learning-rate 1e-4 --rollout-envs 4 --minibatch-size 80
-        --obs-norm none --seed 0 --resume)
+common=(--method tac_keypoints_axes --priority-levels 2 --ent-coef 0 --rollout-envs 4 --minibatch-size 80 --obs-norm none --seed 0 --resume)
 
 case $case in
-  block)
+  block|block_lr3e-4)
+    lr=1e-4; name=single_top_center_2_finetune_deep
+    [ "$case" = block ] || { lr=3e-4; name=${name}_lr3e-4; }
     # the training blocks at least 13 cm deep and 13 cm tall (16 of the 100; size[0] and size[2] >= 0.13
     # in assets/variations/block_tumble.json), where the policy tips the block onto its hand and
     # holds it there, given 4 extra draws each: 80 of every 164 resets
@@ -34,11 +36,11 @@ case $case in
     pool="$(seq -s ' ' 0 99) $deep $deep $deep $deep"
     "$PY" baselines/train_ppo.py --env-id TAC-BlockTumble-v1 "${common[@]}" --keypoints ground_truth:top_center_2 \
         --init-from assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip --train-variations $pool \
-        --exp-name single_top_center_2_finetune_deep --run-dir runs/frozen_block --total-steps 40000 --num-envs 1 --eval-every 10000 ;;
+        --learning-rate $lr --exp-name $name --run-dir runs/frozen_block --total-steps 40000 --num-envs 1 --eval-every 10000 ;;
   door)
     "$PY" baselines/train_ppo.py --env-id TAC-DoorOpen-v1 "${common[@]}" --keypoints jittered:handle_top --eval-keypoints ground_truth:handle_top \
-        --handle-families config_a config_b --init-from assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip \
+        --learning-rate 1e-4 --handle-families config_a config_b --init-from assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip \
         --exp-name single_jitter_ab_robust2L_finetune --run-dir runs/frozen_door --total-steps 50000 --num-envs 2 --eval-every 25000 --checkpoint-every 5000 ;;
   *)
-    echo "unknown case $case: allowed block, door" >&2; exit 2 ;;
+    echo "unknown case $case: allowed block, block_lr3e-4, door" >&2; exit 2 ;;
 esac

@@ -57,13 +57,14 @@ def test_an_unknown_reinforce_case_is_refused():
     assert res.returncode == 2 and "door_config_c" in res.stderr and "door_config_a" in res.stderr
 
 
-@pytest.mark.parametrize("case", ["block", "door"])
+@pytest.mark.parametrize("case", ["block", "block_lr3e-4", "door"])
 def test_the_frozen_policy_fine_tunes_parse_and_start_from_shipped_policies(case):
     (run,) = commands("frozen_policies.sh", case)
     assert run[0] == "baselines/train_ppo.py"
     args = train_ppo.cli(run[1:])
     assert args.resume and args.init_from is not None and (ROOT / args.init_from).is_file()
-    if case == "block":
+    if case.startswith("block"):
+        assert args.learning_rate == (1e-4 if case == "block" else 3e-4)
         from tac_maniskill.assets.variations import load_variations
 
         deep = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[0] >= 0.13 and s.size[2] >= 0.13]
