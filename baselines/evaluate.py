@@ -30,7 +30,7 @@ from typing import Literal, Optional
 import tyro
 
 from tac_maniskill.rl.checkpoints import check_policy_spaces, find_checkpoint_metadata, metadata_files
-from tac_maniskill.rl.envs import KEYPOINT_METHODS, METHODS, check_env_id, check_keypoints, check_method
+from tac_maniskill.rl.envs import KEYPOINT_METHODS, METHODS, check_env_id, check_keypoints, check_method, check_variation_indices
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.tasks import task
 
@@ -84,19 +84,6 @@ def variation_group(env_id: str, handle_family: Optional[str], group: Optional[s
     return group
 
 
-def check_variation_ids(env_id: str, split: str, group: Optional[str], ids: tuple[int, ...]) -> list[int]:
-    """``ids`` as a list, each checked to be an index of ``env_id``'s ``split`` in ``group``
-    (None: the task's default); ValueError naming the bad index and the allowed range."""
-    from tac_maniskill.assets.variations import load_variations
-
-    t = task(env_id)
-    n = len(load_variations(t.task, split, group or t.default_group))
-    for i in ids:
-        if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n:
-            raise ValueError(f"--variation-ids {i!r}: allowed indices of {env_id}'s {split} split, ints in [0, {n - 1}]")
-    return list(ids)
-
-
 @contextlib.contextmanager
 def env_default_kwargs(env_id: str, **kwargs):
     """Make ``gym.make(env_id)`` default to ``kwargs`` (in this process, while the block runs):
@@ -143,7 +130,8 @@ def main(args: Args) -> dict:
         raise ValueError(f"checkpoint {args.checkpoint} was trained with method {meta['method']!r}, not {method!r}")
     if args.episodes_per_variation < 1 or not 1 <= args.variations <= 15:
         raise ValueError("episodes_per_variation must be >= 1 and variations in [1, 15]")
-    variations = check_variation_ids(args.env_id, args.split, group, args.variation_ids) or range(args.variations)
+    variations = check_variation_indices(args.env_id, args.split, (group,) if group else (), args.variation_ids, "--variation-ids") \
+        or range(args.variations)
     keypoints = args.keypoints or meta.get("keypoints") or "ground_truth"  # runs before the field was recorded used ground truth
     levels = meta.get("priority_levels")
     if args.priority_levels is not None:

@@ -47,7 +47,8 @@ import numpy as np
 from tqdm import tqdm
 
 from tac_maniskill.cli import EnvId, Method, check_choices, task_cli
-from tac_maniskill.rl.envs import HOLD_STEPS, METHODS, check_env_id, check_handle_families, check_keypoints, check_method, env_factory
+from tac_maniskill.rl.envs import (HOLD_STEPS, METHODS, check_env_id, check_handle_families, check_keypoints, check_method,
+                                  check_variation_indices, env_factory)
 from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy
 from tac_maniskill.rl.episode_measures import EpisodeBest
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
@@ -213,7 +214,7 @@ def _validate(args: Args) -> int:
     if args.handle_families and (args.sim_backend != "physx_cpu" or args.num_envs % len(args.handle_families)):
         raise ValueError(f"--handle-families {list(args.handle_families)}: needs CPU env processes, --num-envs a multiple of "
                          f"{len(args.handle_families)} (one process per family or more), not {args.num_envs} on {args.sim_backend}")
-    check_train_variations(args.env_id, args.train_variations, args.handle_families)
+    check_variation_indices(args.env_id, "train", args.handle_families, args.train_variations, "--train-variations")
     if args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
@@ -419,21 +420,6 @@ def make_model(args: Args, venv, algo=None, tensorboard_log: str | None = None):
         vf_coef=hp.vf_coef, max_grad_norm=hp.max_grad_norm, learning_rate=args.learning_rate,
         seed=args.seed, tensorboard_log=tensorboard_log, device=args.device, verbose=0,
     )
-
-
-def check_train_variations(env_id: str, indices: tuple[int, ...], handle_families: tuple[str, ...] = ()) -> None:
-    """--train-variations must name indices of the task's training split (of every handle
-    family it trains on); ValueError naming the bad index and the allowed range."""
-    from tac_maniskill.assets.variations import load_variations
-
-    if not indices:
-        return
-    t = task(env_id)
-    for group in handle_families or (t.default_group,):
-        n = len(load_variations(t.task, "train", group))
-        bad = [i for i in indices if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < n]
-        if bad:
-            raise ValueError(f"--train-variations {bad[0]!r}: allowed indices of {env_id}'s {group} training split, ints in [0, {n - 1}]")
 
 
 def _check_resume_config(args: Args, out: Path, venv) -> None:

@@ -162,5 +162,5 @@ def test_training_variations_by_index_reach_the_episodes(policies, monkeypatch):
 
 def test_a_variation_id_outside_the_split_is_refused_before_any_rollout(policies, monkeypatch):
     _no_rollout(monkeypatch)
-    with pytest.raises(ValueError, match=r"--variation-ids 15: allowed indices of TAC-ButtonPress-v1's test split, ints in \[0, 14\]"):
+    with pytest.raises(ValueError, match=r"--variation-ids 15: allowed indices of TAC-ButtonPress-v1's default test split, ints in \[0, 14\]"):
         evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="tac_manual", variation_ids=(3, 15)))

@@ -396,7 +396,7 @@ def test_train_variations_reach_every_training_env_and_are_recorded(tmp_path, mo
 
 
 def test_train_variations_bad_index_names_the_allowed_range(tmp_path):
-    with pytest.raises(ValueError, match=r"--train-variations 100: allowed indices of TAC-ButtonPress-v1's default training split, ints in \[0, 99\]"):
+    with pytest.raises(ValueError, match=r"--train-variations 100: allowed indices of TAC-ButtonPress-v1's default train split, ints in \[0, 99\]"):
         train_ppo.main(small_args(tmp_path, train_variations=(1, 100)))
     assert not any(tmp_path.rglob("state.json"))
 

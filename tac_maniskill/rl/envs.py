@@ -73,6 +73,21 @@ def check_handle_families(env_id: str, families, flag: str = "--handle-families"
         raise ValueError(f"{flag} {list(families)}: a family is named twice")
 
 
+def check_variation_indices(env_id: str, split: str, groups, indices, flag: str) -> list[int]:
+    """``indices`` as a list, each an index of ``env_id``'s ``split`` in every one of ``groups``
+    (variation groups; empty: the task's default); a ValueError naming ``flag``, the bad index
+    and the allowed range otherwise."""
+    from tac_maniskill.assets.variations import load_variations
+
+    t = task(env_id)
+    for group in groups or (t.default_group,):
+        n = len(load_variations(t.task, split, group))
+        for i in indices:
+            if isinstance(i, bool) or not isinstance(i, (int, np.integer)) or not 0 <= i < n:
+                raise ValueError(f"{flag} {i!r}: allowed indices of {env_id}'s {group} {split} split, ints in [0, {n - 1}]")
+    return [int(i) for i in indices]
+
+
 class ActionLog(gym.Wrapper):
     """Keeps the actions sent to the task env, episode by episode, and writes them to ``path``
     (``.npz``: ``actions`` (T, A) float32, ``episode_starts`` (E,) indices into ``actions``,
