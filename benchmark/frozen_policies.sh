@@ -8,7 +8,7 @@
 #   bash benchmark/frozen_policies.sh door    # the two-level robust door clone, 50k PPO steps on
 #                                             #   config_a and config_b (one env process each)
 #
-# Both --resume, so a re-run continues from the last checkpoint. Then the 45-episode bound
+# Every case is --resume, so a re-run continues from the last checkpoint. Then the 45-episode bound
 # (3 episodes per held-out variation) of each final policy, with the ground-truth keypoint:
 #
 #   python baselines/evaluate.py --env-id TAC-BlockTumble-v1 --checkpoint runs/frozen_block/TAC-BlockTumble-v1/single_top_center_2_finetune_deep/seed0/final.zip \
