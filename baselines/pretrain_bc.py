@@ -41,7 +41,7 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from tac_maniskill.cli import EnvId, check_choices, task_cli
-from tac_maniskill.rl.envs import check_env_id, check_handle_families, check_keypoints, make_policy_env
+from tac_maniskill.rl.envs import check_env_id, check_handle_families, check_keypoints, check_variation_indices, make_policy_env
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.rl.ppo_with_demos import demo_losses, heldout_steps
 from tac_maniskill.rl.presets import PAPER_PPO
@@ -59,13 +59,15 @@ class Args:
 
     env_id: EnvId = "TAC-DoorOpen-v1"
     single_keypoint: bool = False
-    """the script's single-keypoint plan (door: handle_top only, ground_truth:handle_top)"""
+    """the script's single-keypoint plan (door: ground_truth:handle_top; block: ground_truth:top_center_2)"""
     two_level_plan: bool = False
     """door: the plan whose every step fits two priority levels (TwoLevelDoorScript; with --single-keypoint --robust-plan TwoLevelRobustSingleKeypointDoorScript)"""
     robust_plan: bool = False
     """door, with --single-keypoint: the plan that takes the lever wherever the hand stops on it and grasps again (RobustSingleKeypointDoorScript)"""
     episodes: int = 40
-    """scripted episodes, one per train variation 0..episodes-1, past the last wrapping around with new seeds (only successful ones are kept)"""
+    """scripted episodes, one per train variation 0..episodes-1 (or per --variation-ids), past the last wrapping around with new seeds (only successful ones are kept)"""
+    variation_ids: tuple[int, ...] = ()
+    """train variations the scripted episodes take in turn, wrapping around with new seeds (unset: all of them, 0, 1, ...)"""
     handle_families: tuple[str, ...] = ()
     """door: episode i runs on family i mod n at train variation i div n (DAgger too); the clone is evaluated on each family (unset: default family)"""
     priority_levels: int = None  # type: ignore[assignment]  # the task's preset, filled in by __post_init__
@@ -124,6 +126,7 @@ def _check(args: Args) -> None:
         if value is not None:
             check_keypoints(value, flag)
     check_handle_families(args.env_id, args.handle_families)
+    check_variation_indices(args.env_id, "train", args.handle_families, args.variation_ids, "--variation-ids")
     if args.out.suffix != ".zip":
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
@@ -143,12 +146,20 @@ def discounted_returns(rewards: np.ndarray, gamma: float) -> np.ndarray:
     return out.astype(np.float32)
 
 
+def _places(args: Args, episodes) -> list[tuple[str | None, int]]:
+    """``(handle family, place in that family's sequence of episodes)`` of each episode number."""
+    families = list(args.handle_families) or [None]
+    return [(families[i % len(families)], i // len(families)) for i in episodes]
+
+
 def episode_doors(args: Args, episodes, num_train: int | None = None) -> list[tuple[str | None, int]]:
     """``(handle family, train variation)`` of each episode number: with ``--handle-families``
     episode i is family i mod n at variation i div n, else the default family (None) at i;
-    variations wrap around ``num_train``."""
-    families = list(args.handle_families) or [None]
-    items = [(families[i % len(families)], i // len(families)) for i in episodes]
+    variations wrap around ``num_train``. With ``--variation-ids`` the k-th variation is the
+    k-th of those (wrapping around them)."""
+    items = _places(args, episodes)
+    if args.variation_ids:
+        return [(f, args.variation_ids[v % len(args.variation_ids)]) for f, v in items]
     return [(f, v % num_train if num_train else v) for f, v in items]
 
 
@@ -166,10 +177,13 @@ def demo_doors(args: Args, episodes) -> tuple[list, list[int]]:
 
     t = task(args.env_id)
     count = {f: len(load_variations(t.task, "train", f or _default_group(args.env_id))) for f in list(args.handle_families) or [None]}
+    ids = list(args.variation_ids)
     doors, seeds = [], []
-    for f, i in episode_doors(args, episodes):  # i: the episode's place in its family, not yet wrapped
-        doors.append((f, i % count[f]))
-        seeds.append(args.seed + i % count[f] + PASS_SEED_STRIDE * (i // count[f]))
+    for f, place in _places(args, episodes):  # place: the episode's place in its family, not yet wrapped
+        n = len(ids) or count[f]
+        v = ids[place % n] if ids else place % n
+        doors.append((f, v))
+        seeds.append(args.seed + v + PASS_SEED_STRIDE * (place // n))
     return doors, seeds
 
 
@@ -257,6 +271,8 @@ def _demo_key(args: Args, keypoints: str, levels: int) -> str:
         key["plan"] = "two_level_robust_single_keypoint" if args.two_level_plan else "robust_single_keypoint"
     if args.handle_families:
         key["handle_families"] = list(args.handle_families)
+    if args.variation_ids:
+        key["variation_ids"] = list(args.variation_ids)
     group = _default_group(args.env_id)
     if group != task(args.env_id).default_group:  # with_variation_group.py: only then, so earlier caches stay valid
         key["group"] = group

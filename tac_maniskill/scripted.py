@@ -28,7 +28,10 @@ Strategies (kp indices as in ``tac_maniskill.controllers.sets``):
   the push's null space). The rise matters: the Panda's finger pads (friction 2.0) grip the
   face, and a finger that only pushes holds the tilting face down by friction, so a block deeper
   than tall slides instead of tipping. With the TCP over the block it reaches the edge along the
-  error axis and pushes with ``pos(err)@kp2`` holding the edge's height.
+  error axis and pushes with ``pos(err)@kp2`` holding the edge's height. With the single
+  keypoint ``top_center_2`` (:class:`SingleKeypointBlockScript`) it descends to the top's height
+  behind the block and pushes the near top edge (``force(x_obj)@kp0``): enough for blocks about
+  as deep as tall.
 * **door** (4 levels): turn the EE so that it points along the lever toward the spindle with
   the fingers opening vertically (``rot(z_ee->-y_obj)``, ``rot(y_ee->z_obj)``) while rising
   and lining up with the lever near its tip (``force(z_obj)@kp3``, ``force(y_obj)@kp3``);
@@ -97,8 +100,8 @@ class ScriptConfig:
     controllers: whether they can carry the plan; a plan controller the set lacks is a
     ValueError naming it)"""
     single_keypoint: bool = False
-    """door only: the plan with the single keypoint handle_top (the controller set of the
-    single-keypoint policy that learned keypoints are evaluated with)"""
+    """door and block: the plan with the single keypoint of the policy that learned keypoints are
+    evaluated with (door handle_top, block top_center_2) over that policy's controller set"""
     two_level_plan: bool = False
     """door only: the plan whose every step fits two priority levels (no round-robin chunks;
     :class:`TwoLevelDoorScript`, with single_keypoint and robust_plan
@@ -209,6 +212,28 @@ class ManualBlockScript(BlockScript):
     def controllers(self, v):
         names = super().controllers(v)
         return tuple(f"pos(y_obj)@kp{self.EDGE}" if n == f"force(y_obj)@kp{self.EDGE}" else n for n in names)
+
+
+class SingleKeypointBlockScript(Script):
+    """The block plan with one keypoint (``top_center_2``, kp0 of its provider, the single-keypoint
+    policy's): from behind the block, descend to the top's height lined up with the keypoint
+    (``force(z_obj)@kp0``, ``force(y_obj)@kp0``), then push toward the top centre
+    (``force(x_obj)@kp0``), so the finger pushes the near top edge. With no keypoint on the near
+    face it cannot push lower and rise (:class:`BlockScript`), so it tumbles the tall blocks
+    (height >= 13.5 cm, as deep as tall within about 10 %) and lets blocks much deeper than tall
+    slide; those the PPO policy tumbles by pressing on the top and dragging it."""
+
+    levels = 2
+    first = "descend"
+    LINED_UP = (0.005, 0.01)  # m: |height| and |sideways| offsets from the keypoint that end the descent
+
+    def transition(self, v):
+        r = v.rel(0)
+        if self.phase == "descend" and abs(r[2]) < self.LINED_UP[0] and abs(r[1]) < self.LINED_UP[1]:
+            self._goto("push")
+
+    def controllers(self, v):
+        return {"descend": ("force(z_obj)@kp0", "force(y_obj)@kp0"), "push": ("force(x_obj)@kp0",)}[self.phase]
 
 
 class DoorScript(Script):
@@ -449,7 +474,8 @@ class TwoLevelRobustSingleKeypointDoorScript(TwoLevelDoorScript, RobustSingleKey
 CONTROLLER_SETS = ("keypoints+axes", "manual")
 SCRIPTS = {"button_press": ButtonScript, "block_tumble": BlockScript, "door_open": DoorScript}
 MANUAL_SCRIPTS = {"block_tumble": ManualBlockScript}  # tasks whose plan needs other names in the manual set
-SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_top")}
+SINGLE_KEYPOINT = {"door_open": (SingleKeypointDoorScript, "ground_truth:handle_top"),
+                   "block_tumble": (SingleKeypointBlockScript, "ground_truth:top_center_2")}
 ROBUST_SINGLE_KEYPOINT = {"door_open": RobustSingleKeypointDoorScript}
 TWO_LEVEL_ROBUST_SINGLE_KEYPOINT = {"door_open": TwoLevelRobustSingleKeypointDoorScript}
 TWO_LEVEL_SCRIPTS = {"door_open": TwoLevelDoorScript}  # tasks whose own plan needs more than two levels
@@ -491,6 +517,8 @@ def script_for(args: ScriptConfig) -> tuple[type, str]:
         if task not in SINGLE_KEYPOINT:
             raise ValueError(f"--single-keypoint: allowed only for {[e for e, t in TASK_OF_ENV.items() if t in SINGLE_KEYPOINT]}, not {args.env_id}")
         script, keypoints = SINGLE_KEYPOINT[task]
+        if args.robust_plan and task not in ROBUST_SINGLE_KEYPOINT:
+            raise ValueError(f"--robust-plan: allowed only for {[e for e, t in TASK_OF_ENV.items() if t in ROBUST_SINGLE_KEYPOINT]}, not {args.env_id}")
         return (ROBUST_SINGLE_KEYPOINT[task] if args.robust_plan else script), keypoints
     if args.controller_set == "manual" and task in MANUAL_SCRIPTS:
         return MANUAL_SCRIPTS[task], "ground_truth"

@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 import tyro
 
+import pretrain_bc
 import train_keypoints_reinforce
 import train_ppo
 
@@ -72,3 +73,18 @@ def test_the_frozen_policy_fine_tunes_parse_and_start_from_shipped_policies(case
         assert all(args.train_variations.count(i) == (5 if i in deep else 1) for i in range(100))
     else:
         assert args.handle_families == ("config_a", "config_b") and args.num_envs == 2
+
+
+def test_the_block_demonstrations_fine_tune_clones_the_plan_on_the_tall_blocks():
+    clone, run = commands("frozen_policies.sh", "block_demos")
+    assert clone[0] == "baselines/pretrain_bc.py" and run[0] == "baselines/train_ppo.py"
+    bc, args = pretrain_bc.cli(clone[1:]), train_ppo.cli(run[1:])
+    from tac_maniskill.assets.variations import load_variations
+
+    tall = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[2] >= 0.135]
+    assert bc.env_id == args.env_id == "TAC-BlockTumble-v1" and bc.single_keypoint
+    assert list(bc.variation_ids) == tall and bc.episodes == 3 * len(tall)
+    assert args.demos == bc.out.with_suffix(".demos.npz")  # the demonstrations the clone's collection caches
+    assert args.resume and (ROOT / args.init_from).is_file() and args.keypoints == "ground_truth:top_center_2"
+    assert sorted(set(args.train_variations)) == list(range(100))
+    assert all(args.train_variations.count(i) == (3 if i in tall else 1) for i in range(100))

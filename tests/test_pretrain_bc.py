@@ -42,6 +42,23 @@ def test_bad_arguments(tmp_path):
     assert pretrain_bc._demo_key(single, "jittered:handle_top", 2) != pretrain_bc._demo_key(robust, "jittered:handle_top", 2)
 
 
+def test_variation_ids_take_turns(tmp_path):
+    """``--variation-ids``: the scripted episodes run on those train variations in turn, each
+    new pass with other seeds, and the cache is keyed by them."""
+    args = pretrain_bc.Args.for_task(env_id="TAC-BlockTumble-v1", single_keypoint=True, variation_ids=(24, 6, 95), seed=2,
+                                     out=tmp_path / "p.zip")
+    assert pretrain_bc.episode_doors(args, range(4)) == [(None, 24), (None, 6), (None, 95), (None, 24)]
+    doors, seeds = pretrain_bc.demo_doors(args, range(7))
+    assert doors == [(None, 24), (None, 6), (None, 95), (None, 24), (None, 6), (None, 95), (None, 24)]
+    assert seeds == [26, 8, 97, 1026, 1008, 1097, 2026]
+    every = pretrain_bc.Args(**{**vars(args), "variation_ids": ()})
+    assert pretrain_bc.demo_doors(every, range(2)) == ([(None, 0), (None, 1)], [2, 3])
+    assert json.loads(pretrain_bc._demo_key(args, "ground_truth:top_center_2", 2))["variation_ids"] == [24, 6, 95]
+    assert "variation_ids" not in json.loads(pretrain_bc._demo_key(every, "ground_truth:top_center_2", 2))
+    with pytest.raises(ValueError, match=r"--variation-ids 100: allowed indices of TAC-BlockTumble-v1's default train split, ints in \[0, 99\]"):
+        pretrain_bc.main(pretrain_bc.Args(**{**vars(args), "variation_ids": (3, 100)}))
+
+
 def test_handle_families_take_turns(tmp_path, monkeypatch):
     args = pretrain_bc.Args.for_task(handle_families=("simple", "config_a", "config_b"), out=tmp_path / "p.zip")
     assert pretrain_bc.episode_doors(args, range(7)) == [("simple", 0), ("config_a", 0), ("config_b", 0), ("simple", 1),

@@ -16,7 +16,8 @@ from scripted_tac import Args, main
 
 import torch
 
-from tac_maniskill.scripted import (DoorScript, RobustSingleKeypointDoorScript, SingleKeypointDoorScript, TwoLevelDoorScript,
+from tac_maniskill.scripted import (DoorScript, RobustSingleKeypointDoorScript, SingleKeypointBlockScript, SingleKeypointDoorScript,
+                                    TwoLevelDoorScript,
                                     TwoLevelRobustSingleKeypointDoorScript, chunk_plan)
 
 CASES = {
@@ -86,8 +87,22 @@ def test_single_keypoint_door_plan_opens_config_b(tmp_path):
                        handle_family="config_b", single_keypoint=True))
     assert result["keypoints"] == "ground_truth:handle_top" and result["num_controllers"] == 30
     assert result["success_rate"] == 1.0, result["results"]
-    with pytest.raises(ValueError, match="--single-keypoint"):
-        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", single_keypoint=True))
+    with pytest.raises(ValueError, match="--single-keypoint: allowed only for"):
+        main(Args(env_id="TAC-ButtonPress-v1", out=tmp_path / "b.json", single_keypoint=True))
+
+
+def test_single_keypoint_block_plan_tumbles_a_deep_tall_block(tmp_path, monkeypatch):
+    """With ``top_center_2`` alone (the single-keypoint policy's controllers) the plan descends
+    behind the block and pushes its near top edge: test block 4 (15.7 cm deep, 14.8 cm tall), the
+    one the single-keypoint PPO policy pushes out of the arm's reach, tumbles."""
+    phases = _spy_phases(monkeypatch, SingleKeypointBlockScript)
+    result = main(Args(env_id="TAC-BlockTumble-v1", split="test", out=tmp_path / "r.json", variations=[4], single_keypoint=True))
+    assert result["keypoints"] == "ground_truth:top_center_2" and result["num_controllers"] == 4
+    assert result["priority_levels"] == 2
+    assert result["success_rate"] == 1.0, result["results"]
+    assert phases == {"descend", "push"}
+    with pytest.raises(ValueError, match="--robust-plan: allowed only for"):
+        main(Args(env_id="TAC-BlockTumble-v1", out=tmp_path / "b.json", single_keypoint=True, robust_plan=True))
 
 
 def test_two_level_door_plan_never_needs_round_robin(tmp_path, monkeypatch):
