@@ -68,6 +68,8 @@ class Args:
     """scripted episodes, one per train variation 0..episodes-1 (or per --variation-ids), past the last wrapping around with new seeds (only successful ones are kept)"""
     variation_ids: tuple[int, ...] = ()
     """train variations the scripted episodes take in turn, wrapping around with new seeds (unset: all of them, 0, 1, ...)"""
+    policy_episodes: Optional[Path] = None
+    """with --variation-ids: an SB3 policy (.zip) whose successful greedy episodes on the other train variations, one each, are demonstrations too, labelled with its own choices"""
     handle_families: tuple[str, ...] = ()
     """door: episode i runs on family i mod n at train variation i div n (DAgger too); the clone is evaluated on each family (unset: default family)"""
     priority_levels: int = None  # type: ignore[assignment]  # the task's preset, filled in by __post_init__
@@ -127,6 +129,13 @@ def _check(args: Args) -> None:
             check_keypoints(value, flag)
     check_handle_families(args.env_id, args.handle_families)
     check_variation_indices(args.env_id, "train", args.handle_families, args.variation_ids, "--variation-ids")
+    if args.policy_episodes is not None:
+        if not args.variation_ids:
+            raise ValueError("--policy-episodes: the policy's episodes are on the train variations outside --variation-ids; give --variation-ids")
+        if args.handle_families:
+            raise ValueError("--policy-episodes: with the default family only, not with --handle-families")
+        if not args.policy_episodes.is_file():
+            raise FileNotFoundError(f"--policy-episodes {args.policy_episodes}: no such file (an SB3 .zip)")
     if args.out.suffix != ".zip":
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
@@ -188,12 +197,14 @@ def demo_doors(args: Args, episodes) -> tuple[list, list[int]]:
 
 
 def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str, actor=None, keep_failures: bool = False,
-                      first_episode: int = 0, seeds=None) -> dict:
+                      first_episode: int = 0, seeds=None, label_with_actor: bool = False) -> dict:
     """Episodes on train ``doors`` (``(handle family or None, variation)``, :func:`episode_doors`)
     with the script labelling every step (executing its own choice, or ``actor``'s: DAgger);
     ``{"obs", "actions", "returns", "episode"}`` of the kept episodes (successful ones unless
     ``keep_failures``), numbered from ``first_episode``, and per-episode ``records`` (only the
-    records when none was kept). Episode seeds: ``seeds`` (one per door), else ``seed + variation``."""
+    records when none was kept). Episode seeds: ``seeds`` (one per door), else ``seed + variation``.
+    ``label_with_actor``: the labels are ``actor``'s own choices (a deterministic actor, so the
+    same as it executed), not the script's: another policy's episodes as demonstrations."""
     script_cls, _ = script_for(_script_args(args))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
@@ -207,12 +218,14 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
         r = run_episode(env.tac, script, seed=seed, record=steps, actor=actor)
         env.close()
         records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]} | ({"handle_family": family} if family else {})
-                       | ({"seed": seed} if seed != args.seed + v else {}) | ({"dagger": True} if actor is not None else {})
+                       | ({"seed": seed} if seed != args.seed + v else {})
+                       | (({"policy": True} if label_with_actor else {"dagger": True}) if actor is not None else {})
                        | ({"kept": True} if keep_failures else {}))
         if not (r["success"] or keep_failures):
             continue
         obs.append(np.stack([SB3Env._unbatch(o) for o, _, _ in steps]).astype(np.float32))
-        actions.append(np.asarray([a for _, a, _ in steps], dtype=np.int64))
+        labels = [np.asarray(actor(o)).reshape(np.shape(a)) for o, a, _ in steps] if label_with_actor else [a for _, a, _ in steps]
+        actions.append(np.asarray(labels, dtype=np.int64))
         returns.append(discounted_returns(np.asarray([rw for _, _, rw in steps]), gamma))
         episode.append(np.full(len(steps), first_episode + len(obs) - 1))
     if not obs:
@@ -253,12 +266,33 @@ def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: in
     return merge_episodes(data, new), float(np.mean([r["success"] for r in new["records"]]))
 
 
+#: seed offset of the ``--policy-episodes`` episodes (``seed + variation + offset``), apart from the plan's passes
+POLICY_SEED_OFFSET = 500
+
+
+def policy_demos(args: Args, keypoints: str, levels: int, num_train: int, first_episode: int) -> dict:
+    """The ``--policy-episodes`` policy's greedy episodes, one on each train variation outside
+    ``--variation-ids``, its successful ones labelled with its own controller choices."""
+    from stable_baselines3 import PPO
+
+    model = PPO.load(args.policy_episodes, device="cpu")
+
+    def actor(obs):
+        return model.predict(SB3Env._unbatch(obs), deterministic=True)[0]
+
+    doors = [(None, v) for v in range(num_train) if v not in set(args.variation_ids)]
+    return labelled_episodes(args, keypoints, levels, doors, f"policy episodes {args.policy_episodes.name}", actor=actor,
+                             first_episode=first_episode, seeds=[args.seed + v + POLICY_SEED_OFFSET for _, v in doors],
+                             label_with_actor=True)
+
+
 def plan_success_per_family(records: list[dict], default: str) -> dict[str, float]:
     """The scripted plan's success rate over the first-attempt episodes of each handle family
-    (DAgger episodes left out; episodes without a family count as ``default``, the env's own group)."""
+    (DAgger and ``--policy-episodes`` episodes left out; episodes without a family count as
+    ``default``, the env's own group)."""
     tried: dict[str, list[bool]] = {}
     for r in records:
-        if not r.get("dagger"):
+        if not (r.get("dagger") or r.get("policy")):
             tried.setdefault(r.get("handle_family", default), []).append(bool(r["success"]))
     return {f: round(float(np.mean(s)), 4) for f, s in tried.items()}
 
@@ -382,9 +416,15 @@ def main(args: Args) -> dict:
     demos = load_or_collect(args, keypoints, levels)
     t_demos = time.time() - t0
     env = DummyVecEnv([lambda: make_policy_env(args.env_id, METHOD, split="train", variation=0, keypoints=keypoints, priority_levels=levels)])
+    n_demos, n_tried, demo_steps = int(demos["episode"].max()) + 1, len(demos["records"]), int(len(demos["actions"]))
+    policy_kept = None
+    if args.policy_episodes is not None:
+        more = policy_demos(args, keypoints, levels, len(env.envs[0].unwrapped.specs), first_episode=n_demos)
+        policy_kept = {"kept": len(np.unique(more["episode"])) if "episode" in more else 0, "tried": len(more["records"]),
+                       "steps": int(len(more.get("actions", [])))}
+        demos = merge_episodes(demos, more)
     model = PPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
     stats = fit(model, demos, args)
-    n_demos, n_tried, demo_steps = int(demos["episode"].max()) + 1, len(demos["records"]), int(len(demos["actions"]))
     dagger = []
     if args.dagger_rounds:
         num_train = len(env.envs[0].unwrapped.specs)
@@ -400,7 +440,7 @@ def main(args: Args) -> dict:
     out = {"env_id": args.env_id, "method": METHOD, "seed": args.seed, "keypoints": keypoints, "priority_levels": levels,
            "variation_group": _default_group(args.env_id), "handle_families": list(args.handle_families),
            "demos_kept": n_demos, "demos_tried": n_tried, "plan_success_per_family": plan_success_per_family(demos["records"], _default_group(args.env_id)),
-           "demo_steps": demo_steps, **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
+           "demo_steps": demo_steps, **({"policy_episodes": policy_kept} if policy_kept else {}), **stats, "dagger": dagger, "collect_s": round(t_demos, 1),
            "wall_s": round(time.time() - t0, 1), "args": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(args).items()}}
     if args.eval_variations > 0:
         out["eval_keypoints"] = args.eval_keypoints or keypoints

@@ -171,6 +171,42 @@ def test_dagger_labels_the_clones_own_states(tmp_path, monkeypatch):
     assert 0.0 <= r1["policy_success"] <= 1.0 and out["demo_steps"] == len(script_part["actions"])
 
 
+def test_policy_episodes_are_labelled_with_the_policys_own_choices(tmp_path, monkeypatch):
+    """--policy-episodes: the plan's episodes on --variation-ids, a policy's greedy ones on the
+    other train variations, labelled with what that policy chose, in one fit."""
+    from pathlib import Path
+
+    policy = Path(__file__).resolve().parents[1] / "assets/policies/TAC-ButtonPress-v1_tac_keypoints_axes.zip"
+    seen = []
+    real = pretrain_bc.labelled_episodes
+
+    def spy(args, keypoints, levels, doors, desc, **k):
+        doors, seeds = list(doors), k.pop("seeds", None)
+        if k.get("label_with_actor"):  # the policy's part: two of its 98 variations keep the test short
+            doors, seeds = doors[:2], seeds[:2]
+        out = real(args, keypoints, levels, doors, desc, seeds=seeds, **k)
+        seen.append((k.get("label_with_actor", False), doors, seeds, k.get("actor"), out))
+        return out
+
+    monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
+    out = pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=20, eval_variations=0, variation_ids=(5, 7),
+                                                     policy_episodes=policy, out=tmp_path / "mixed.zip"))
+    (plan_part, policy_part) = seen
+    assert not plan_part[0] and plan_part[1] == [(None, 5), (None, 7)]
+    labelled, doors, seeds, actor, part = policy_part
+    assert labelled and doors == [(None, 0), (None, 1)] and seeds == [500, 501]  # outside --variation-ids, seeds apart from the plan's
+    assert all(r["policy"] for r in part["records"]) and out["plan_success_per_family"]["default"] == plan_part[4]["records"][0]["success"] * 0.5 + plan_part[4]["records"][1]["success"] * 0.5
+    assert "obs" in part, "the shipped button policy presses the button"
+    np.testing.assert_array_equal(np.stack([np.asarray(actor(o[None])).reshape(part["actions"].shape[1:]) for o in part["obs"]]), part["actions"])
+    assert part["episode"].min() == plan_part[4]["episode"].max() + 1
+    assert out["policy_episodes"] == {"kept": len(np.unique(part["episode"])), "tried": 2, "steps": len(part["actions"])}
+    with pytest.raises(ValueError, match="--policy-episodes: .*give --variation-ids"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", policy_episodes=policy, out=tmp_path / "p.zip"))
+    with pytest.raises(FileNotFoundError, match="--policy-episodes"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", variation_ids=(0,), policy_episodes=tmp_path / "none.zip",
+                                                   out=tmp_path / "p.zip"))
+
+
 def test_a_longer_collection_extends_the_cached_demonstrations(tmp_path, monkeypatch):
     """--episodes grown: only the new episodes run, and the cache equals a fresh collection."""
     short = pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=1, holdout=0.5, eval_variations=0,
