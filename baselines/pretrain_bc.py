@@ -41,6 +41,7 @@ from tqdm import tqdm
 
 import tac_maniskill  # noqa: F401  (registers the tasks)
 from tac_maniskill.cli import EnvId, check_choices, task_cli
+from tac_maniskill.rl.checkpoints import load_policy_weights
 from tac_maniskill.rl.envs import check_env_id, check_handle_families, check_keypoints, check_variation_indices, make_policy_env
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.rl.ppo_with_demos import demo_losses, heldout_steps
@@ -70,6 +71,8 @@ class Args:
     """train variations the scripted episodes take in turn, wrapping around with new seeds (unset: all of them, 0, 1, ...)"""
     policy_episodes: Optional[Path] = None
     """with --variation-ids: an SB3 policy (.zip) whose successful greedy episodes on the other train variations, one each, are demonstrations too, labelled with its own choices"""
+    init_from: Optional[Path] = None
+    """start the fit from this SB3 policy's weights (same spaces; e.g. the --policy-episodes policy) instead of a fresh network"""
     handle_families: tuple[str, ...] = ()
     """door: episode i runs on family i mod n at train variation i div n (DAgger too); the clone is evaluated on each family (unset: default family)"""
     priority_levels: int = None  # type: ignore[assignment]  # the task's preset, filled in by __post_init__
@@ -136,6 +139,8 @@ def _check(args: Args) -> None:
             raise ValueError("--policy-episodes: with the default family only, not with --handle-families")
         if not args.policy_episodes.is_file():
             raise FileNotFoundError(f"--policy-episodes {args.policy_episodes}: no such file (an SB3 .zip)")
+    if args.init_from is not None and not args.init_from.is_file():
+        raise FileNotFoundError(f"--init-from {args.init_from}: no such file (an SB3 .zip)")
     if args.out.suffix != ".zip":
         raise ValueError(f"--out {args.out}: must end in .zip (an SB3 model)")
 
@@ -424,6 +429,8 @@ def main(args: Args) -> dict:
                        "steps": int(len(more.get("actions", [])))}
         demos = merge_episodes(demos, more)
     model = PPO("MlpPolicy", env, seed=args.seed, device="cpu", verbose=0)
+    if args.init_from is not None:
+        load_policy_weights(model, args.init_from)
     stats = fit(model, demos, args)
     dagger = []
     if args.dagger_rounds:

@@ -50,6 +50,7 @@ from tac_maniskill.cli import EnvId, Method, check_choices, task_cli
 from tac_maniskill.rl.envs import (HOLD_STEPS, METHODS, check_env_id, check_handle_families, check_keypoints, check_method,
                                   check_variation_indices, env_factory)
 from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy
+from tac_maniskill.rl.checkpoints import load_policy_weights
 from tac_maniskill.rl.episode_measures import EpisodeBest
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
 from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
@@ -439,22 +440,6 @@ def _check_resume_config(args: Args, out: Path, venv) -> None:
                              f"pass the same value, or give the new setting its own --exp-name or --run-dir")
 
 
-def init_weights(model, path: Path) -> None:
-    """Copy the policy (and value) weights of the SB3 model at ``path`` into ``model``; a
-    ValueError names the mismatch when its spaces or network shapes differ."""
-    from stable_baselines3 import PPO
-
-    src = PPO.load(path, device="cpu")
-    for name in ("action_space", "observation_space"):
-        mine, theirs = getattr(model, name), getattr(src, name)
-        if mine != theirs:
-            raise ValueError(f"--init-from {path}: its {name} {theirs} is not this run's {mine}")
-    try:
-        model.policy.load_state_dict(src.policy.state_dict())
-    except RuntimeError as e:
-        raise ValueError(f"--init-from {path}: its network does not match this run's ({e})") from None
-
-
 def main(args: Args) -> Path:
     """Train (or resume) one run; returns its directory."""
     import torch
@@ -531,7 +516,7 @@ def _train(args: Args) -> Path:
             venv = VecNormalize(venv, norm_obs=False, norm_reward=True, gamma=hp.gamma)
         model = make_model(args, venv, PPO, tensorboard_log=str(out / "tb"))
         if args.init_from is not None:
-            init_weights(model, args.init_from)
+            load_policy_weights(model, args.init_from)
         write_json(state_path, state)
     if demos is not None:
         model.attach_demonstrations(*demos, args.demo_coef, args.demo_decay)

@@ -207,6 +207,29 @@ def test_policy_episodes_are_labelled_with_the_policys_own_choices(tmp_path, mon
                                                    out=tmp_path / "p.zip"))
 
 
+def test_the_fit_can_start_from_a_policys_weights(tmp_path):
+    """--init-from: the fit starts from that policy's weights (a vanishing step keeps them), and a
+    policy of other spaces is refused, naming the flag."""
+    import torch
+    from pathlib import Path
+    from stable_baselines3 import PPO
+
+    policies = Path(__file__).resolve().parents[1] / "assets/policies"
+    src = policies / "TAC-ButtonPress-v1_tac_keypoints_axes.zip"
+    kw = dict(env_id="TAC-ButtonPress-v1", episodes=2, epochs=1, eval_variations=0, learning_rate=1e-12)
+    pretrain_bc.main(pretrain_bc.Args.for_task(**kw, init_from=src, out=tmp_path / "warm.zip"))
+    pretrain_bc.main(pretrain_bc.Args.for_task(**kw, out=tmp_path / "fresh.zip"))
+    want = PPO.load(src, device="cpu").policy.state_dict()
+    for name, model in (("warm", True), ("fresh", False)):
+        got = PPO.load(tmp_path / f"{name}.zip", device="cpu").policy.state_dict()
+        same = all(torch.allclose(got[k], want[k], atol=1e-6) for k in want)
+        assert same == model, name
+    with pytest.raises(ValueError, match="--init-from .*TAC-BlockTumble-v1.*: its action_space"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(**kw, init_from=policies / "TAC-BlockTumble-v1_tac_keypoints_axes.zip", out=tmp_path / "bad.zip"))
+    with pytest.raises(FileNotFoundError, match="--init-from"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(**kw, init_from=tmp_path / "none.zip", out=tmp_path / "bad.zip"))
+
+
 def test_a_longer_collection_extends_the_cached_demonstrations(tmp_path, monkeypatch):
     """--episodes grown: only the new episodes run, and the cache equals a fresh collection."""
     short = pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=1, holdout=0.5, eval_variations=0,

@@ -5,7 +5,8 @@ A checkpoint's run metadata (``env_id``, ``method``, ``seed``, ``keypoints``, ..
 ``final.zip``), or the ``<zip>.json`` sidecar of a shipped policy
 (:func:`find_checkpoint_metadata`). :func:`check_policy_spaces` compares a loaded SB3 model's
 observation and action spaces with those of a task's policy env, naming the tasks and methods the
-checkpoint fits when it fits another.
+checkpoint fits when it fits another; :func:`load_policy_weights` copies a saved policy's weights
+into a new model (``--init-from``).
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 from tac_maniskill.rl.envs import make_policy_env
 from tac_maniskill.tasks import ENV_IDS, task
 
-__all__ = ["metadata_files", "find_checkpoint_metadata", "checkpoint_metadata", "fitting_runs", "check_policy_spaces"]
+__all__ = ["metadata_files", "find_checkpoint_metadata", "checkpoint_metadata", "fitting_runs", "check_policy_spaces", "load_policy_weights"]
 
 
 def metadata_files(checkpoint: Path) -> tuple[Path, ...]:
@@ -102,3 +103,19 @@ def check_policy_spaces(model, checkpoint: Path, env_id: str, method: str, keypo
         f"checkpoint {checkpoint} does not fit {env_id} with method {method!r}{levels}: the policy observes "
         f"{model.observation_space.shape} and acts in {model.action_space}, the env gives {obs.shape} and takes {act}; {hint}"
     )
+
+
+def load_policy_weights(model, path: Path, flag: str = "--init-from") -> None:
+    """Copy the policy (and value) weights of the SB3 model at ``path`` into ``model``; a
+    ValueError naming ``flag`` and the mismatch when its spaces or network shapes differ."""
+    from stable_baselines3 import PPO
+
+    src = PPO.load(path, device="cpu")
+    for name in ("action_space", "observation_space"):
+        mine, theirs = getattr(model, name), getattr(src, name)
+        if mine != theirs:
+            raise ValueError(f"{flag} {path}: its {name} {theirs} is not this run's {mine}")
+    try:
+        model.policy.load_state_dict(src.policy.state_dict())
+    except RuntimeError as e:
+        raise ValueError(f"{flag} {path}: its network does not match this run's ({e})") from None
