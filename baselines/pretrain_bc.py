@@ -70,7 +70,9 @@ class Args:
     variation_ids: tuple[int, ...] = ()
     """train variations the scripted episodes take in turn, wrapping around with new seeds (unset: all of them, 0, 1, ...)"""
     policy_episodes: Optional[Path] = None
-    """with --variation-ids: an SB3 policy (.zip) whose successful greedy episodes on the other train variations, one each, are demonstrations too, labelled with its own choices"""
+    """with --variation-ids: an SB3 policy (.zip) whose successful greedy episodes on the other train variations are demonstrations too, labelled with its own choices"""
+    policy_passes: int = 1
+    """--policy-episodes: episodes of that policy on each of those variations (each pass with other seeds)"""
     init_from: Optional[Path] = None
     """start the fit from this SB3 policy's weights (same spaces; e.g. the --policy-episodes policy) instead of a fresh network"""
     handle_families: tuple[str, ...] = ()
@@ -120,7 +122,7 @@ def _check(args: Args) -> None:
         raise ValueError(f"--priority-levels {args.priority_levels}: must be >= 1")
     if args.dagger_rounds < 0:
         raise ValueError(f"--dagger-rounds {args.dagger_rounds}: must be >= 0")
-    for name in ("episodes", "epochs", "batch_size", "dagger_episodes", "threads"):
+    for name in ("episodes", "epochs", "batch_size", "dagger_episodes", "threads", "policy_passes"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} {getattr(args, name)}: must be >= 1")
     if not 0.0 <= args.holdout < 1.0:
@@ -276,8 +278,9 @@ POLICY_SEED_OFFSET = 500
 
 
 def policy_demos(args: Args, keypoints: str, levels: int, num_train: int, first_episode: int) -> dict:
-    """The ``--policy-episodes`` policy's greedy episodes, one on each train variation outside
-    ``--variation-ids``, its successful ones labelled with its own controller choices."""
+    """The ``--policy-episodes`` policy's greedy episodes, ``--policy-passes`` on each train
+    variation outside ``--variation-ids``, its successful ones labelled with its own controller
+    choices; pass k's seeds are ``seed + variation + POLICY_SEED_OFFSET + PASS_SEED_STRIDE * k``."""
     from stable_baselines3 import PPO
 
     model = PPO.load(args.policy_episodes, device="cpu")
@@ -285,10 +288,11 @@ def policy_demos(args: Args, keypoints: str, levels: int, num_train: int, first_
     def actor(obs):
         return model.predict(SB3Env._unbatch(obs), deterministic=True)[0]
 
-    doors = [(None, v) for v in range(num_train) if v not in set(args.variation_ids)]
+    others = [v for v in range(num_train) if v not in set(args.variation_ids)]
+    doors = [(None, v) for _ in range(args.policy_passes) for v in others]
+    seeds = [args.seed + v + POLICY_SEED_OFFSET + PASS_SEED_STRIDE * k for k in range(args.policy_passes) for v in others]
     return labelled_episodes(args, keypoints, levels, doors, f"policy episodes {args.policy_episodes.name}", actor=actor,
-                             first_episode=first_episode, seeds=[args.seed + v + POLICY_SEED_OFFSET for _, v in doors],
-                             label_with_actor=True)
+                             first_episode=first_episode, seeds=seeds, label_with_actor=True)
 
 
 def plan_success_per_family(records: list[dict], default: str) -> dict[str, float]:

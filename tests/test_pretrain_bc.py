@@ -177,12 +177,13 @@ def test_policy_episodes_are_labelled_with_the_policys_own_choices(tmp_path, mon
     from pathlib import Path
 
     policy = Path(__file__).resolve().parents[1] / "assets/policies/TAC-ButtonPress-v1_tac_keypoints_axes.zip"
-    seen = []
+    seen, full = [], []
     real = pretrain_bc.labelled_episodes
 
     def spy(args, keypoints, levels, doors, desc, **k):
         doors, seeds = list(doors), k.pop("seeds", None)
-        if k.get("label_with_actor"):  # the policy's part: two of its 98 variations keep the test short
+        if k.get("label_with_actor"):  # the policy's part: two of its 2 x 98 episodes keep the test short
+            full.extend([doors, seeds])
             doors, seeds = doors[:2], seeds[:2]
         out = real(args, keypoints, levels, doors, desc, seeds=seeds, **k)
         seen.append((k.get("label_with_actor", False), doors, seeds, k.get("actor"), out))
@@ -190,11 +191,14 @@ def test_policy_episodes_are_labelled_with_the_policys_own_choices(tmp_path, mon
 
     monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
     out = pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=20, eval_variations=0, variation_ids=(5, 7),
-                                                     policy_episodes=policy, out=tmp_path / "mixed.zip"))
+                                                     policy_episodes=policy, policy_passes=2, out=tmp_path / "mixed.zip"))
     (plan_part, policy_part) = seen
     assert not plan_part[0] and plan_part[1] == [(None, 5), (None, 7)]
     labelled, doors, seeds, actor, part = policy_part
     assert labelled and doors == [(None, 0), (None, 1)] and seeds == [500, 501]  # outside --variation-ids, seeds apart from the plan's
+    assert len(part["records"]) == 2
+    all_doors, all_seeds = full
+    assert len(all_doors) == 2 * 98 and all_doors[98] == (None, 0) and all_seeds[98] == 1500  # the second pass: new seeds
     assert all(r["policy"] for r in part["records"]) and out["plan_success_per_family"]["default"] == plan_part[4]["records"][0]["success"] * 0.5 + plan_part[4]["records"][1]["success"] * 0.5
     assert "obs" in part, "the shipped button policy presses the button"
     np.testing.assert_array_equal(np.stack([np.asarray(actor(o[None])).reshape(part["actions"].shape[1:]) for o in part["obs"]]), part["actions"])
