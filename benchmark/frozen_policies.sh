@@ -8,6 +8,9 @@
 #   bash benchmark/frozen_policies.sh block_demos   # the fine-tuned block policy, 40k more PPO steps with a
 #                                             #   behaviour-cloning term on the single-keypoint plan's
 #                                             #   episodes on the tall training blocks (PPO with demos)
+#   bash benchmark/frozen_policies.sh block_clone_mixed   # one behaviour clone of the single-keypoint plan's
+#                                             #   episodes on the tall training blocks and the fine-tuned
+#                                             #   policy's own greedy episodes (3 each) on the others
 #   bash benchmark/frozen_policies.sh door    # the two-level robust door clone, 50k PPO steps on
 #                                             #   config_a and config_b (one env process each)
 #
@@ -51,10 +54,15 @@ case $case in
         --init-from assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip --train-variations $pool \
         --demos runs/bc/TAC-BlockTumble-v1_single_tall.demos.npz --learning-rate 1e-4 --exp-name single_top_center_2_finetune_tall_demos \
         --run-dir runs/frozen_block --total-steps 40000 --num-envs 1 --eval-every 10000 ;;
+  block_clone_mixed)
+    tall="6 10 11 12 14 16 22 24 27 31 34 36 39 40 41 43 45 48 51 53 54 59 62 63 65 66 67 68 69 73 75 85 88 89 93 95"
+    "$PY" baselines/pretrain_bc.py --env-id TAC-BlockTumble-v1 --single-keypoint --variation-ids $tall --episodes 108 \
+        --policy-episodes assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip --policy-passes 3 \
+        --eval-variations 0 --out runs/bc/TAC-BlockTumble-v1_single_tall_mixed3.zip ;;
   door)
     "$PY" baselines/train_ppo.py --env-id TAC-DoorOpen-v1 "${common[@]}" --keypoints jittered:handle_top --eval-keypoints ground_truth:handle_top \
         --learning-rate 1e-4 --handle-families config_a config_b --init-from assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip \
         --exp-name single_jitter_ab_robust2L_finetune --run-dir runs/frozen_door --total-steps 50000 --num-envs 2 --eval-every 25000 --checkpoint-every 5000 ;;
   *)
-    echo "unknown case $case: allowed block, block_lr3e-4, block_demos, door" >&2; exit 2 ;;
+    echo "unknown case $case: allowed block, block_lr3e-4, block_demos, block_clone_mixed, door" >&2; exit 2 ;;
 esac

@@ -88,3 +88,14 @@ def test_the_block_demonstrations_fine_tune_clones_the_plan_on_the_tall_blocks()
     assert args.resume and (ROOT / args.init_from).is_file() and args.keypoints == "ground_truth:top_center_2"
     assert sorted(set(args.train_variations)) == list(range(100))
     assert all(args.train_variations.count(i) == (3 if i in tall else 1) for i in range(100))
+
+
+def test_the_mixed_block_clone_joins_the_plan_on_tall_blocks_and_the_policy_elsewhere():
+    (clone,) = commands("frozen_policies.sh", "block_clone_mixed")
+    assert clone[0] == "baselines/pretrain_bc.py"
+    bc = pretrain_bc.cli(clone[1:])
+    from tac_maniskill.assets.variations import load_variations
+
+    tall = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[2] >= 0.135]
+    assert bc.single_keypoint and list(bc.variation_ids) == tall and bc.episodes == 3 * len(tall)
+    assert (ROOT / bc.policy_episodes).is_file() and bc.policy_passes == 3
