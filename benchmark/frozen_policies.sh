@@ -55,10 +55,13 @@ case $case in
         --demos runs/bc/TAC-BlockTumble-v1_single_tall.demos.npz --learning-rate 1e-4 --exp-name single_top_center_2_finetune_tall_demos \
         --run-dir runs/frozen_block --total-steps 40000 --num-envs 1 --eval-every 10000 ;;
   block_clone_mixed)
-    tall="6 10 11 12 14 16 22 24 27 31 34 36 39 40 41 43 45 48 51 53 54 59 62 63 65 66 67 68 69 73 75 85 88 89 93 95"
-    "$PY" baselines/pretrain_bc.py --env-id TAC-BlockTumble-v1 --single-keypoint --variation-ids $tall --episodes 108 \
+    # the plan on the 29 training blocks at least 14 cm tall (size[2] >= 0.14), three passes; the policy on the
+    # other 71, three passes (the shipped TAC-BlockTumble-v1_tac_keypoints_axes_single_mixed.zip; split at 13.5 cm,
+    # the 36 blocks of block_demos, it made runs/bc/TAC-BlockTumble-v1_single_tall_mixed3.zip)
+    tall="6 10 12 14 16 24 31 34 36 39 41 43 48 51 53 54 59 62 65 66 67 68 69 75 85 88 89 93 95"
+    "$PY" baselines/pretrain_bc.py --env-id TAC-BlockTumble-v1 --single-keypoint --variation-ids $tall --episodes 87 \
         --policy-episodes assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip --policy-passes 3 \
-        --eval-variations 0 --out runs/bc/TAC-BlockTumble-v1_single_tall_mixed3.zip ;;
+        --eval-variations 0 --out runs/bc/TAC-BlockTumble-v1_single_tall14_mixed3.zip ;;
   door)
     "$PY" baselines/train_ppo.py --env-id TAC-DoorOpen-v1 "${common[@]}" --keypoints jittered:handle_top --eval-keypoints ground_truth:handle_top \
         --learning-rate 1e-4 --handle-families config_a config_b --init-from assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip \

@@ -39,7 +39,7 @@ def test_the_ppo_grid_lanes_split_the_grid_and_parse(lane):
     assert len(every) == 3 * (2 * 5 + 2 * 3)  # 3 tasks; TAC (Manual), Keypoints+Axes 5 seeds, EE-space, Keypoints 3
 
 
-@pytest.mark.parametrize("case", ["block", "door_config_a", "door_config_b"])
+@pytest.mark.parametrize("case", ["block", "block_mixed", "door_config_a", "door_config_b"])
 def test_the_reinforce_lanes_parse_and_name_shipped_policies(case):
     runs = commands("reinforce_keypoints.sh", case)
     assert runs and all(c[0] == "baselines/train_keypoints_reinforce.py" for c in runs)
@@ -48,8 +48,12 @@ def test_the_reinforce_lanes_parse_and_name_shipped_policies(case):
     parsed = [tyro.cli(train_keypoints_reinforce.Args, args=c[1:]) for c in runs[:3] + runs[-3:]]  # the rest differ in --stop-at only
     assert {a.seed for a in parsed} == {0, 1, 2} and all(a.resume and a.object_cells and a.iterations == 1200 for a in parsed)
     assert all((ROOT / a.policy).is_file() for a in parsed)
-    if case != "block":
+    if case.startswith("door"):
         assert {a.handle_family for a in parsed} == {case.removeprefix("door_")} and all(a.sampled_actions for a in parsed)
+    # each frozen policy's runs have a folder of their own (the run's name does not say the policy)
+    assert {str(a.run_dir) for a in parsed} == {"runs/reinforce_frozen_block_mixed" if case == "block_mixed" else "runs/reinforce_frozen"}
+    if case == "block_mixed":
+        assert {a.policy.name for a in parsed} == {"TAC-BlockTumble-v1_tac_keypoints_axes_single_mixed.zip"}
 
 
 def test_an_unknown_reinforce_case_is_refused():
@@ -96,6 +100,6 @@ def test_the_mixed_block_clone_joins_the_plan_on_tall_blocks_and_the_policy_else
     bc = pretrain_bc.cli(clone[1:])
     from tac_maniskill.assets.variations import load_variations
 
-    tall = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[2] >= 0.135]
+    tall = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[2] >= 0.14]
     assert bc.single_keypoint and list(bc.variation_ids) == tall and bc.episodes == 3 * len(tall)
     assert (ROOT / bc.policy_episodes).is_file() and bc.policy_passes == 3
