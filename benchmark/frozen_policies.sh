@@ -11,6 +11,8 @@
 #   bash benchmark/frozen_policies.sh block_clone_mixed   # one behaviour clone of the single-keypoint plan's
 #                                             #   episodes on the tall training blocks and the fine-tuned
 #                                             #   policy's own greedy episodes (3 each) on the others
+#   bash benchmark/frozen_policies.sh block_mixed_ppo   # the shipped mixed clone, 40k PPO steps with the
+#                                             #   deeper-than-tall blocks under 14 cm (the policy's part) drawn 5 times as often
 #   bash benchmark/frozen_policies.sh door    # the two-level robust door clone, 50k PPO steps on
 #                                             #   config_a and config_b (one env process each)
 #
@@ -62,10 +64,18 @@ case $case in
     "$PY" baselines/pretrain_bc.py --env-id TAC-BlockTumble-v1 --single-keypoint --variation-ids $tall --episodes 87 \
         --policy-episodes assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_finetuned.zip --policy-passes 3 \
         --eval-variations 0 --out runs/bc/TAC-BlockTumble-v1_single_tall14_mixed3.zip ;;
+  block_mixed_ppo)
+    # the 21 training blocks under 14 cm tall and at least 1.08 times as deep as tall, which the plan lets slide
+    low_deep="1 5 13 15 17 18 22 23 30 42 44 45 47 50 60 71 72 76 77 80 98"
+    pool="$(seq -s ' ' 0 99) $low_deep $low_deep $low_deep $low_deep"
+    "$PY" baselines/train_ppo.py --env-id TAC-BlockTumble-v1 "${common[@]}" --keypoints ground_truth:top_center_2 \
+        --init-from assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_mixed.zip --train-variations $pool \
+        --learning-rate 1e-4 --exp-name single_mixed_finetune_low_deep --run-dir runs/frozen_block --total-steps 40000 --num-envs 1 \
+        --eval-every 10000 ;;
   door)
     "$PY" baselines/train_ppo.py --env-id TAC-DoorOpen-v1 "${common[@]}" --keypoints jittered:handle_top --eval-keypoints ground_truth:handle_top \
         --learning-rate 1e-4 --handle-families config_a config_b --init-from assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip \
         --exp-name single_jitter_ab_robust2L_finetune --run-dir runs/frozen_door --total-steps 50000 --num-envs 2 --eval-every 25000 --checkpoint-every 5000 ;;
   *)
-    echo "unknown case $case: allowed block, block_lr3e-4, block_demos, block_clone_mixed, door" >&2; exit 2 ;;
+    echo "unknown case $case: allowed block, block_lr3e-4, block_demos, block_clone_mixed, block_mixed_ppo, door" >&2; exit 2 ;;
 esac

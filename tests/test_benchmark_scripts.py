@@ -103,3 +103,13 @@ def test_the_mixed_block_clone_joins_the_plan_on_tall_blocks_and_the_policy_else
     tall = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[2] >= 0.14]
     assert bc.single_keypoint and list(bc.variation_ids) == tall and bc.episodes == 3 * len(tall)
     assert (ROOT / bc.policy_episodes).is_file() and bc.policy_passes == 3
+
+
+def test_the_mixed_clone_fine_tune_oversamples_the_blocks_the_plan_lets_slide():
+    (run,) = commands("frozen_policies.sh", "block_mixed_ppo")
+    args = train_ppo.cli(run[1:])
+    from tac_maniskill.assets.variations import load_variations
+
+    low_deep = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[2] < 0.14 and s.size[0] / s.size[2] >= 1.08]
+    assert args.resume and args.init_from.name == "TAC-BlockTumble-v1_tac_keypoints_axes_single_mixed.zip" and (ROOT / args.init_from).is_file()
+    assert all(args.train_variations.count(i) == (5 if i in low_deep else 1) for i in range(100))
