@@ -173,10 +173,16 @@ def episode_doors(args: Args, episodes, num_train: int | None = None) -> list[tu
     episode i is family i mod n at variation i div n, else the default family (None) at i;
     variations wrap around ``num_train``. With ``--variation-ids`` the k-th variation is the
     k-th of those (wrapping around them)."""
-    items = _places(args, episodes)
+    return [(f, _variation(args, place, num_train)) for f, place in _places(args, episodes)]
+
+
+def _variation(args: Args, place: int, num_train: int | None) -> int:
+    """The train variation at ``place`` in a family's sequence: the place-th of
+    ``--variation-ids``, else ``place`` itself, wrapping around them (around ``num_train``
+    variations; None: no wrap)."""
     if args.variation_ids:
-        return [(f, args.variation_ids[v % len(args.variation_ids)]) for f, v in items]
-    return [(f, v % num_train if num_train else v) for f, v in items]
+        return args.variation_ids[place % len(args.variation_ids)]
+    return place % num_train if num_train else place
 
 
 #: seed stride between passes over the train variations: a scripted episode's seed is
@@ -193,13 +199,11 @@ def demo_doors(args: Args, episodes) -> tuple[list, list[int]]:
 
     t = task(args.env_id)
     count = {f: len(load_variations(t.task, "train", f or _default_group(args.env_id))) for f in list(args.handle_families) or [None]}
-    ids = list(args.variation_ids)
     doors, seeds = [], []
     for f, place in _places(args, episodes):  # place: the episode's place in its family, not yet wrapped
-        n = len(ids) or count[f]
-        v = ids[place % n] if ids else place % n
+        v = _variation(args, place, count[f])
         doors.append((f, v))
-        seeds.append(args.seed + v + PASS_SEED_STRIDE * (place // n))
+        seeds.append(args.seed + v + PASS_SEED_STRIDE * (place // (len(args.variation_ids) or count[f])))
     return doors, seeds
 
 
@@ -210,8 +214,8 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
     ``{"obs", "actions", "returns", "episode"}`` of the kept episodes (successful ones unless
     ``keep_failures``), numbered from ``first_episode``, and per-episode ``records`` (only the
     records when none was kept). Episode seeds: ``seeds`` (one per door), else ``seed + variation``.
-    ``label_with_actor``: the labels are ``actor``'s own choices (a deterministic actor, so the
-    same as it executed), not the script's: another policy's episodes as demonstrations."""
+    ``label_with_actor``: the labels are the choices ``actor`` executed, not the script's:
+    another policy's episodes as demonstrations."""
     script_cls, _ = script_for(_script_args(args))
     script = script_cls()
     gamma = PAPER_PPO[args.env_id].gamma
@@ -222,7 +226,13 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
         env = make_policy_env(args.env_id, METHOD, split="train", variation=v, keypoints=keypoints, priority_levels=levels,
                               handle_family=family)
         steps: list = []
-        r = run_episode(env.tac, script, seed=seed, record=steps, actor=actor)
+        executed: list = []  # with label_with_actor: what the actor chose, step by step
+        run_actor = actor
+        if label_with_actor:
+            def run_actor(o, executed=executed):
+                executed.append(actor(o))
+                return executed[-1]
+        r = run_episode(env.tac, script, seed=seed, record=steps, actor=run_actor)
         env.close()
         records.append({"variation": int(v), "success": r["success"], "steps": r["steps"]} | ({"handle_family": family} if family else {})
                        | ({"seed": seed} if seed != args.seed + v else {})
@@ -231,7 +241,7 @@ def labelled_episodes(args: Args, keypoints: str, levels: int, doors, desc: str,
         if not (r["success"] or keep_failures):
             continue
         obs.append(np.stack([SB3Env._unbatch(o) for o, _, _ in steps]).astype(np.float32))
-        labels = [np.asarray(actor(o)).reshape(np.shape(a)) for o, a, _ in steps] if label_with_actor else [a for _, a, _ in steps]
+        labels = [np.asarray(e).reshape(np.shape(a)) for e, (_, a, _) in zip(executed, steps)] if label_with_actor else [a for _, a, _ in steps]
         actions.append(np.asarray(labels, dtype=np.int64))
         returns.append(discounted_returns(np.asarray([rw for _, _, rw in steps]), gamma))
         episode.append(np.full(len(steps), first_episode + len(obs) - 1))
@@ -288,7 +298,8 @@ def policy_demos(args: Args, keypoints: str, levels: int, num_train: int, first_
     def actor(obs):
         return model.predict(SB3Env._unbatch(obs), deterministic=True)[0]
 
-    others = [v for v in range(num_train) if v not in set(args.variation_ids)]
+    plan_ids = set(args.variation_ids)
+    others = [v for v in range(num_train) if v not in plan_ids]
     doors = [(None, v) for _ in range(args.policy_passes) for v in others]
     seeds = [args.seed + v + POLICY_SEED_OFFSET + PASS_SEED_STRIDE * k for k in range(args.policy_passes) for v in others]
     return labelled_episodes(args, keypoints, levels, doors, f"policy episodes {args.policy_episodes.name}", actor=actor,

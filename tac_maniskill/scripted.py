@@ -219,9 +219,10 @@ class SingleKeypointBlockScript(Script):
     policy's): from behind the block, descend to the top's height lined up with the keypoint
     (``force(z_obj)@kp0``, ``force(y_obj)@kp0``), then push toward the top centre
     (``force(x_obj)@kp0``), so the finger pushes the near top edge. With no keypoint on the near
-    face it cannot push lower and rise (:class:`BlockScript`), so it tumbles the tall blocks
-    (height >= 13.5 cm, as deep as tall within about 10 %) and lets blocks much deeper than tall
-    slide; those the PPO policy tumbles by pressing on the top and dragging it."""
+    face it cannot push lower and rise (:class:`BlockScript`): it tumbles every block less than
+    1.08 times as deep as tall (35 of the 36 training blocks at least 13.5 cm tall among them) and
+    lets most deeper ones slide; those the PPO policy tumbles by pressing on the top and dragging
+    it (``docs/experiments.md``)."""
 
     levels = 2
     first = "descend"
