@@ -24,7 +24,9 @@ policy (greedy and sampled; ``--eval-keypoints descriptor`` evaluates it with de
 keypoints). The scripted demonstrations are cached in ``<out>.demos.npz``, written every 50
 episodes (reused when the arguments match, extended when only ``--episodes`` grew or the
 collection was killed: every episode is seeded by its number, so the cached ones are the first
-of the longer run; DAgger rounds are rerun). TensorBoard logs under ``<out>.tb/``.
+of the longer run; DAgger rounds are rerun). ``--policy-episodes P.zip`` adds another policy's
+successful episodes, labelled with its own choices, cached the same way in ``<out>.policy.npz``.
+TensorBoard logs under ``<out>.tb/``.
 """
 
 from __future__ import annotations
@@ -70,9 +72,13 @@ class Args:
     variation_ids: tuple[int, ...] = ()
     """train variations the scripted episodes take in turn, wrapping around with new seeds (unset: all of them, 0, 1, ...)"""
     policy_episodes: Optional[Path] = None
-    """with --variation-ids: an SB3 policy (.zip) whose successful greedy episodes on the other train variations are demonstrations too, labelled with its own choices"""
+    """an SB3 policy (.zip) whose successful episodes on the train variations outside --variation-ids (all when unset) are demonstrations too, labelled with its own choices"""
     policy_passes: int = 1
     """--policy-episodes: episodes of that policy on each of those variations (each pass with other seeds)"""
+    policy_families: tuple[str, ...] = ()
+    """door, --policy-episodes: the handle families the policy's episodes run on (unset: --handle-families, else the default family)"""
+    policy_sampled: bool = False
+    """--policy-episodes: the policy samples its actions (seeded) instead of taking its greedy ones"""
     init_from: Optional[Path] = None
     """start the fit from this SB3 policy's weights (same spaces; e.g. the --policy-episodes policy) instead of a fresh network"""
     handle_families: tuple[str, ...] = ()
@@ -134,13 +140,12 @@ def _check(args: Args) -> None:
             check_keypoints(value, flag)
     check_handle_families(args.env_id, args.handle_families)
     check_variation_indices(args.env_id, "train", args.handle_families, args.variation_ids, "--variation-ids")
-    if args.policy_episodes is not None:
-        if not args.variation_ids:
-            raise ValueError("--policy-episodes: the policy's episodes are on the train variations outside --variation-ids; give --variation-ids")
-        if args.handle_families:
-            raise ValueError("--policy-episodes: with the default family only, not with --handle-families")
-        if not args.policy_episodes.is_file():
-            raise FileNotFoundError(f"--policy-episodes {args.policy_episodes}: no such file (an SB3 .zip)")
+    check_handle_families(args.env_id, args.policy_families)
+    if args.policy_episodes is None:
+        if args.policy_families or args.policy_sampled:
+            raise ValueError("--policy-families / --policy-sampled: they set the --policy-episodes episodes; give --policy-episodes")
+    elif not args.policy_episodes.is_file():
+        raise FileNotFoundError(f"--policy-episodes {args.policy_episodes}: no such file (an SB3 .zip)")
     if args.init_from is not None and not args.init_from.is_file():
         raise FileNotFoundError(f"--init-from {args.init_from}: no such file (an SB3 .zip)")
     if args.out.suffix != ".zip":
@@ -287,23 +292,60 @@ def dagger_round(model, args: Args, keypoints: str, levels: int, round_index: in
 POLICY_SEED_OFFSET = 500
 
 
-def policy_demos(args: Args, keypoints: str, levels: int, num_train: int, first_episode: int) -> dict:
-    """The ``--policy-episodes`` policy's greedy episodes, ``--policy-passes`` on each train
-    variation outside ``--variation-ids``, its successful ones labelled with its own controller
-    choices; pass k's seeds are ``seed + variation + POLICY_SEED_OFFSET + PASS_SEED_STRIDE * k``."""
+def policy_episode_doors(args: Args) -> tuple[list, list[int]]:
+    """The doors (``(handle family or None, variation)``) and seeds of the ``--policy-episodes``
+    episodes: ``--policy-passes`` passes over the train variations outside ``--variation-ids``
+    (all of them when unset), each variation on every one of ``--policy-families`` (else
+    ``--handle-families``, else the default family) in turn; pass k's seeds are
+    ``seed + variation + POLICY_SEED_OFFSET + PASS_SEED_STRIDE * k``."""
+    from tac_maniskill.assets.variations import load_variations
+
+    t = task(args.env_id)
+    families = list(args.policy_families or args.handle_families) or [None]
+    count = {f: len(load_variations(t.task, "train", f or _default_group(args.env_id))) for f in families}
+    plan_ids = set(args.variation_ids)
+    doors, seeds = [], []
+    for k in range(args.policy_passes):
+        for v in range(max(count.values())):
+            for f in families:
+                if v < count[f] and v not in plan_ids:
+                    doors.append((f, v))
+                    seeds.append(args.seed + v + POLICY_SEED_OFFSET + PASS_SEED_STRIDE * k)
+    return doors, seeds
+
+
+def _file_digest(path: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+
+
+def policy_demos(args: Args, keypoints: str, levels: int, first_episode: int) -> dict:
+    """The ``--policy-episodes`` policy's episodes (:func:`policy_episode_doors`; greedy, or
+    sampled with ``--policy-sampled``, torch seeded per chunk of episodes), its successful ones
+    labelled with its own controller choices, numbered from ``first_episode``; cached in
+    ``<out>.policy.npz`` (:func:`cached_episodes`, keyed by the policy file's digest)."""
     from stable_baselines3 import PPO
 
     model = PPO.load(args.policy_episodes, device="cpu")
+    deterministic = not args.policy_sampled
 
     def actor(obs):
-        return model.predict(SB3Env._unbatch(obs), deterministic=True)[0]
+        return model.predict(SB3Env._unbatch(obs), deterministic=deterministic)[0]
 
-    plan_ids = set(args.variation_ids)
-    others = [v for v in range(num_train) if v not in plan_ids]
-    doors = [(None, v) for _ in range(args.policy_passes) for v in others]
-    seeds = [args.seed + v + POLICY_SEED_OFFSET + PASS_SEED_STRIDE * k for k in range(args.policy_passes) for v in others]
-    return labelled_episodes(args, keypoints, levels, doors, f"policy episodes {args.policy_episodes.name}", actor=actor,
-                             first_episode=first_episode, seeds=seeds, label_with_actor=True)
+    doors, seeds = policy_episode_doors(args)
+
+    def collect(start, stop, first):
+        torch.manual_seed(args.seed + POLICY_SEED_OFFSET + start)
+        return labelled_episodes(args, keypoints, levels, doors[start:stop], f"policy episodes {args.policy_episodes.name} {start}-{stop - 1}",
+                                 actor=actor, first_episode=first, seeds=seeds[start:stop], label_with_actor=True)
+
+    # what fixes the doors and seeds but their number: more passes extend a cached collection
+    key = {"env_id": args.env_id, "policy": args.policy_episodes.name, "policy_digest": _file_digest(args.policy_episodes),
+           "sampled": args.policy_sampled, "families": list(args.policy_families or args.handle_families),
+           "variation_ids": list(args.variation_ids), "seed": args.seed, "keypoints": keypoints, "levels": levels,
+           "first_episode": first_episode, "group": _default_group(args.env_id)}
+    return cached_episodes(args.out.with_suffix(".policy.npz"), key, len(doors), collect, first_episode=first_episode)
 
 
 def plan_success_per_family(records: list[dict], default: str) -> dict[str, float]:
@@ -346,37 +388,45 @@ def _default_group(env_id: str) -> str:
 CACHE_CHUNK = 50
 
 
-def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
-    """The scripted demonstrations of ``args``: from ``<out>.demos.npz`` when its key matches;
-    extended when it holds fewer episodes with otherwise the same arguments (every episode is
-    seeded by its own number, so the cached ones are the first of the longer run); else
-    collected. The cache is written every :data:`CACHE_CHUNK` episodes, so a killed collection
-    continues where it stopped."""
-    cache = args.out.with_suffix(".demos.npz")
-    key = _demo_key(args, keypoints, levels)
-    demos, have = None, 0
+def cached_episodes(cache: Path, key: dict, total: int, collect, first_episode: int = 0) -> dict:
+    """Episodes 0..total-1 of a deterministic collection, kept in ``cache`` (``.npz``) under
+    ``key``: ``collect(start, stop, first)`` labels episodes start..stop-1, numbering the kept ones
+    from ``first``. The cache is read when its key (but for its episode count) equals ``key``; a
+    shorter one is extended, since every episode is seeded by its own number and the cached ones
+    are the first of the longer run. Written every :data:`CACHE_CHUNK` episodes, so a killed
+    collection continues where it stopped."""
+    data, have = None, 0
     if cache.exists():
-        data = np.load(cache, allow_pickle=False)
-        cached = {k: data[k] for k in ("obs", "actions", "returns", "episode")}
-        cached["records"] = json.loads(str(data["records"]))
-        if str(data["key"]) == key:
-            return cached
-        old, new = json.loads(str(data["key"])), json.loads(key)
-        cached_episodes, want = old.pop("episodes"), new.pop("episodes")
-        if old == new and cached_episodes < want:
-            print(f"{cache}: {cached_episodes} of the {want} scripted episodes cached; collecting the other {want - cached_episodes}")
-            demos, have = cached, cached_episodes
-    while have < args.episodes:
-        stop = min(args.episodes, have + CACHE_CHUNK)
-        first = int(demos["episode"].max()) + 1 if demos is not None and "episode" in demos else 0
-        more = collect_demos(args, keypoints, levels, start=have, stop=stop, first_episode=first)
-        demos, have = more if demos is None else merge_episodes(demos, more), stop
-        if "obs" in demos:
-            cache.parent.mkdir(parents=True, exist_ok=True)
-            tmp = cache.with_suffix(".tmp.npz")
-            np.savez(tmp, key=json.dumps({**json.loads(key), "episodes": have}), records=json.dumps(demos["records"]),
-                     **{k: demos[k] for k in ("obs", "actions", "returns", "episode")})
-            tmp.replace(cache)
+        f = np.load(cache, allow_pickle=False)
+        old = json.loads(str(f["key"]))
+        cached_count = old.pop("episodes")
+        if old == key and cached_count <= total:
+            data = {k: f[k] for k in ("obs", "actions", "returns", "episode") if k in f}
+            data["records"] = json.loads(str(f["records"]))
+            have = cached_count
+            if have < total:
+                print(f"{cache}: {have} of the {total} episodes cached; collecting the other {total - have}")
+    while have < total:
+        stop = min(total, have + CACHE_CHUNK)
+        first = int(data["episode"].max()) + 1 if data is not None and "episode" in data else first_episode
+        more = collect(have, stop, first)
+        data, have = more if data is None else merge_episodes(data, more), stop
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache.with_suffix(".tmp.npz")
+        np.savez(tmp, key=json.dumps({**key, "episodes": have}), records=json.dumps(data["records"]),
+                 **{k: data[k] for k in ("obs", "actions", "returns", "episode") if k in data})
+        tmp.replace(cache)
+    return data if data is not None else {"records": []}
+
+
+def load_or_collect(args: Args, keypoints: str, levels: int) -> dict:
+    """The scripted demonstrations of ``args``, cached in ``<out>.demos.npz``
+    (:func:`cached_episodes`: reused when the arguments match, extended when only ``--episodes``
+    grew or the collection was killed)."""
+    key = json.loads(_demo_key(args, keypoints, levels))
+    key.pop("episodes")
+    demos = cached_episodes(args.out.with_suffix(".demos.npz"), key, args.episodes,
+                            lambda start, stop, first: collect_demos(args, keypoints, levels, start=start, stop=stop, first_episode=first))
     if "obs" not in demos:
         raise RuntimeError(f"no scripted episode succeeded in {args.episodes} episodes on {args.env_id}: nothing to clone")
     return demos
@@ -439,7 +489,7 @@ def main(args: Args) -> dict:
     n_demos, n_tried, demo_steps = int(demos["episode"].max()) + 1, len(demos["records"]), int(len(demos["actions"]))
     policy_kept = None
     if args.policy_episodes is not None:
-        more = policy_demos(args, keypoints, levels, len(env.envs[0].unwrapped.specs), first_episode=n_demos)
+        more = policy_demos(args, keypoints, levels, first_episode=n_demos)
         policy_kept = {"kept": len(np.unique(more["episode"])) if "episode" in more else 0, "tried": len(more["records"]),
                        "steps": int(len(more.get("actions", [])))}
         demos = merge_episodes(demos, more)

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
-
 
 import pretrain_bc
 import train_ppo
@@ -173,42 +173,62 @@ def test_dagger_labels_the_clones_own_states(tmp_path, monkeypatch):
 
 def test_policy_episodes_are_labelled_with_the_policys_own_choices(tmp_path, monkeypatch):
     """--policy-episodes: the plan's episodes on --variation-ids, a policy's greedy ones on the
-    other train variations, labelled with what that policy chose, in one fit."""
+    other train variations, labelled with what that policy chose, in one fit; cached, so a rerun
+    does not play them again."""
     from pathlib import Path
 
     policy = Path(__file__).resolve().parents[1] / "assets/policies/TAC-ButtonPress-v1_tac_keypoints_axes.zip"
-    seen, full = [], []
-    real = pretrain_bc.labelled_episodes
+    seen = []
+    real, real_doors = pretrain_bc.labelled_episodes, pretrain_bc.policy_episode_doors
 
     def spy(args, keypoints, levels, doors, desc, **k):
-        doors, seeds = list(doors), k.pop("seeds", None)
-        if k.get("label_with_actor"):  # the policy's part: two of its 2 x 98 episodes keep the test short
-            full.extend([doors, seeds])
-            doors, seeds = doors[:2], seeds[:2]
-        out = real(args, keypoints, levels, doors, desc, seeds=seeds, **k)
-        seen.append((k.get("label_with_actor", False), doors, seeds, k.get("actor"), out))
+        out = real(args, keypoints, levels, list(doors), desc, **k)
+        seen.append((k.get("label_with_actor", False), list(doors), k.get("seeds"), k.get("actor"), out))
         return out
 
+    def two_doors(args):  # two of the policy's 2 x 98 episodes keep the test short
+        doors, seeds = real_doors(args)
+        return doors[:2], seeds[:2]
+
     monkeypatch.setattr(pretrain_bc, "labelled_episodes", spy)
-    out = pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=20, eval_variations=0, variation_ids=(5, 7),
-                                                     policy_episodes=policy, policy_passes=2, out=tmp_path / "mixed.zip"))
+    monkeypatch.setattr(pretrain_bc, "policy_episode_doors", two_doors)
+    args = pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", episodes=2, epochs=20, eval_variations=0, variation_ids=(5, 7),
+                                     policy_episodes=policy, policy_passes=2, out=tmp_path / "mixed.zip")
+    out = pretrain_bc.main(args)
     (plan_part, policy_part) = seen
     assert not plan_part[0] and plan_part[1] == [(None, 5), (None, 7)]
     labelled, doors, seeds, actor, part = policy_part
     assert labelled and doors == [(None, 0), (None, 1)] and seeds == [500, 501]  # outside --variation-ids, seeds apart from the plan's
     assert len(part["records"]) == 2
-    all_doors, all_seeds = full
-    assert len(all_doors) == 2 * 98 and all_doors[98] == (None, 0) and all_seeds[98] == 1500  # the second pass: new seeds
     assert all(r["policy"] for r in part["records"]) and out["plan_success_per_family"]["default"] == plan_part[4]["records"][0]["success"] * 0.5 + plan_part[4]["records"][1]["success"] * 0.5
     assert "obs" in part, "the shipped button policy presses the button"
     np.testing.assert_array_equal(np.stack([np.asarray(actor(o[None])).reshape(part["actions"].shape[1:]) for o in part["obs"]]), part["actions"])
     assert part["episode"].min() == plan_part[4]["episode"].max() + 1
     assert out["policy_episodes"] == {"kept": len(np.unique(part["episode"])), "tried": 2, "steps": len(part["actions"])}
-    with pytest.raises(ValueError, match="--policy-episodes: .*give --variation-ids"):
-        pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", policy_episodes=policy, out=tmp_path / "p.zip"))
+    seen.clear()
+    again = pretrain_bc.main(args)
+    assert seen == [] and again["policy_episodes"] == out["policy_episodes"]  # both parts from their caches
     with pytest.raises(FileNotFoundError, match="--policy-episodes"):
         pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", variation_ids=(0,), policy_episodes=tmp_path / "none.zip",
                                                    out=tmp_path / "p.zip"))
+    with pytest.raises(ValueError, match="--policy-families / --policy-sampled: .*give --policy-episodes"):
+        pretrain_bc.main(pretrain_bc.Args.for_task(env_id="TAC-ButtonPress-v1", policy_sampled=True, out=tmp_path / "p.zip"))
+
+
+def test_policy_episode_doors_cover_the_families_and_passes():
+    """Without --variation-ids the policy plays every train door of each --policy-families family,
+    the families in turn per variation, every pass with new seeds."""
+    args = pretrain_bc.Args.for_task(env_id="TAC-DoorOpen-v1", policy_episodes=Path("p.zip"), policy_passes=2,
+                                     handle_families=("simple", "config_a", "config_b"), policy_families=("config_a", "config_b"))
+    doors, seeds = pretrain_bc.policy_episode_doors(args)
+    assert len(doors) == 2 * 2 * 100 and doors[:3] == [("config_a", 0), ("config_b", 0), ("config_a", 1)]
+    assert seeds[:3] == [500, 500, 501] and doors[200] == ("config_a", 0) and seeds[200] == 1500
+    args = pretrain_bc.Args.for_task(env_id="TAC-DoorOpen-v1", policy_episodes=Path("p.zip"), variation_ids=(0, 2),
+                                     handle_families=("config_b",))
+    doors, _ = pretrain_bc.policy_episode_doors(args)
+    assert len(doors) == 98 and doors[:2] == [("config_b", 1), ("config_b", 3)]
+    with pytest.raises(ValueError, match="config_z"):
+        pretrain_bc._check(pretrain_bc.Args.for_task(env_id="TAC-DoorOpen-v1", policy_families=("config_z",)))
 
 
 def test_the_fit_can_start_from_a_policys_weights(tmp_path):
