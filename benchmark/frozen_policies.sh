@@ -15,6 +15,9 @@
 #                                             #   deeper-than-tall blocks under 14 cm (the policy's part) drawn 5 times as often
 #   bash benchmark/frozen_policies.sh door    # the two-level robust door clone, 50k PPO steps on
 #                                             #   config_a and config_b (one env process each)
+#   bash benchmark/frozen_policies.sh door_clone_mixed   # one behaviour clone of the two-level robust plan's
+#                                             #   600 jittered episodes and the shipped clone's own sampled
+#                                             #   episodes on the config_a and config_b training doors
 #
 # Every case is --resume, so a re-run continues from the last checkpoint. Then the 45-episode bound
 # (3 episodes per held-out variation) of each final policy, with the ground-truth keypoint:
@@ -76,6 +79,13 @@ case $case in
     "$PY" baselines/train_ppo.py --env-id TAC-DoorOpen-v1 "${common[@]}" --keypoints jittered:handle_top --eval-keypoints ground_truth:handle_top \
         --learning-rate 1e-4 --handle-families config_a config_b --init-from assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip \
         --exp-name single_jitter_ab_robust2L_finetune --run-dir runs/frozen_door --total-steps 50000 --num-envs 2 --eval-every 25000 --checkpoint-every 5000 ;;
+  door_clone_mixed)
+    # the shipped clone's demonstrations (the plan misses 0.33 of the config_a and 0.29 of the config_b training
+    # doors) and, on those two families' training doors, one pass of the shipped clone itself, sampling as in REINFORCE
+    "$PY" baselines/pretrain_bc.py --env-id TAC-DoorOpen-v1 --single-keypoint --robust-plan --two-level-plan --keypoints jittered:handle_top \
+        --eval-keypoints ground_truth:handle_top --handle-families simple config_a config_b --episodes 600 \
+        --policy-episodes assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip --policy-families config_a config_b \
+        --policy-sampled --eval-variations 0 --out runs/bc/TAC-DoorOpen-v1_single_jitter_abc600_robust2L_mixed.zip ;;
   *)
-    echo "unknown case $case: allowed block, block_lr3e-4, block_demos, block_clone_mixed, block_mixed_ppo, door" >&2; exit 2 ;;
+    echo "unknown case $case: allowed block, block_lr3e-4, block_demos, block_clone_mixed, block_mixed_ppo, door, door_clone_mixed" >&2; exit 2 ;;
 esac

@@ -105,6 +105,17 @@ def test_the_mixed_block_clone_joins_the_plan_on_tall_blocks_and_the_policy_else
     assert (ROOT / bc.policy_episodes).is_file() and bc.policy_passes == 3
 
 
+def test_the_mixed_door_clone_adds_the_shipped_clones_sampled_episodes_on_the_new_families():
+    (clone,) = commands("frozen_policies.sh", "door_clone_mixed")
+    bc = pretrain_bc.cli(clone[1:])
+    assert bc.single_keypoint and bc.robust_plan and bc.two_level_plan and bc.episodes == 600 and bc.keypoints == "jittered:handle_top"
+    assert bc.handle_families == ("simple", "config_a", "config_b") and bc.policy_families == ("config_a", "config_b")
+    assert bc.policy_sampled and bc.policy_episodes.name == "TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip"
+    assert (ROOT / bc.policy_episodes).is_file() and not bc.variation_ids
+    doors, _ = pretrain_bc.policy_episode_doors(bc)
+    assert len(doors) == 200  # every config_a and config_b training door once
+
+
 def test_the_mixed_clone_fine_tune_oversamples_the_blocks_the_plan_lets_slide():
     (run,) = commands("frozen_policies.sh", "block_mixed_ppo")
     args = train_ppo.cli(run[1:])
