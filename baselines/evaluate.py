@@ -9,7 +9,9 @@ another task or with another method is an error. A checkpoint without such metad
 when not the task's default). Before any rollout the policy's observation and action spaces are
 checked against the env's; a mismatch is an error naming the task and method the checkpoint
 fits. Writes JSON with ``env_id``, ``method``, ``seed``, ``success_rate`` and per-variation
-results; ``--video`` writes an MP4 of the first episode. ``--split train --variation-ids 4 9``
+results (a failed episode that ended with the policy at a fixed point, choosing the same
+controllers while nothing moved, has ``still_from``: the step that began); ``--video`` writes an
+MP4 of the first episode. ``--split train --variation-ids 4 9``
 runs chosen training variations instead (e.g. to see which of them a policy fails).
 
 ``--variation-group`` picks the task's group of held-out variations (button and block:
@@ -157,6 +159,10 @@ def main(args: Args) -> dict:
            "keypoints": keypoints, "deterministic": args.deterministic, **res}
     print(f"{args.env_id} {method} ({'deterministic' if args.deterministic else 'sampled'} actions): "
           f"success {res['success_rate']:.3f} over {len(res['results'])} episodes")
+    still = [r for r in res["results"] if "still_from" in r]
+    if still:  # failures at a fixed point: the same controllers, nothing moving, to the end
+        print(f"{len(still)} failed episodes ended at a fixed point: " +
+              ", ".join(f"variation {r['variation']} episode {r['episode']} from step {r['still_from']}" for r in still))
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=2) + "\n")

@@ -56,3 +56,38 @@ def test_evaluation_results_carry_each_episodes_best_measures():
 
     # a random TAC policy presses the button by chance (the random floor is 1.0 there): the press got past success
     assert res["results"][0]["success"] and best["press_fraction"] >= PRESS_FRACTION
+
+
+def test_still_from_finds_the_fixed_point_that_ends_an_episode():
+    from tac_maniskill.rl.episode_measures import still_from
+
+    moving = [{"d": 0.1 - 0.01 * t} for t in range(5)]
+    still = [{"d": 0.05 + 1e-4 * (t % 2)} for t in range(12)]
+    acts = [(0, 1)] * 5 + [(1, 4)] * 12
+    assert still_from(acts, moving + still) == 5  # from the first step of the unchanged action and measures
+    assert still_from(acts, moving + still, min_steps=13) is None  # 12 still steps are too few for 13
+    # the action changing inside the stretch, or a measure moving, ends it there
+    assert still_from(acts[:-3] + [(0, 0)] * 3, moving + still) is None
+    jump = moving + still[:6] + [{"d": 0.06}] + still[7:]  # a measure moves at step 11
+    assert still_from(acts, jump) is None  # only 5 still steps after it
+    assert still_from(acts, jump, min_steps=5) == 12
+    assert still_from([], []) is None
+    with pytest.raises(ValueError, match="2 actions and 1 measure rows"):
+        still_from([(0,), (0,)], [{"d": 0.0}])
+
+
+def test_a_failed_evaluation_episode_at_a_fixed_point_says_where_it_began():
+    """The shipped single-keypoint block policy on test block 5, episode 2: its hand stops at the
+    block's near face under force(x_obj) alone and nothing moves to the end."""
+    from pathlib import Path
+
+    from stable_baselines3 import PPO
+
+    from tac_maniskill.rl.evaluation import evaluate_policy
+
+    policy = PPO.load(Path(__file__).resolve().parents[1] / "assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_mixed.zip", device="cpu")
+    res = evaluate_policy(policy, "TAC-BlockTumble-v1", "tac_keypoints_axes", [5], episodes_per_variation=3, keypoints="ground_truth:top_center_2",
+                          priority_levels=2)
+    ok, ok2, stuck = res["results"]
+    assert ok["success"] and ok2["success"] and "still_from" not in ok and "still_from" not in ok2
+    assert not stuck["success"] and stuck["steps"] == 120 and 5 <= stuck["still_from"] <= 20

@@ -14,7 +14,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["EpisodeBest"]
+__all__ = ["EpisodeBest", "STILL_MIN_STEPS", "STILL_TOL", "still_from"]
 
 
 class EpisodeBest:
@@ -50,3 +50,31 @@ class EpisodeBest:
                     ended.append({f"best_{k}": v for k, v in best.items()})
                 self._best[i] = {}
         return ended
+
+
+#: per-step change below which a progress measure counts as still (metres or radians)
+STILL_TOL = 1e-3
+#: the shortest still stretch at an episode's end that :func:`still_from` reports, policy steps
+STILL_MIN_STEPS = 10
+
+
+def still_from(actions: Sequence, measures: Sequence[Mapping[str, float]], tol: float = STILL_TOL,
+               min_steps: int = STILL_MIN_STEPS) -> int | None:
+    """The first policy step of the stretch that ends the episode in which the policy chose the
+    same action every step and no progress measure moved by ``tol`` or more from one step to the
+    next: a memoryless policy at a fixed point, which it would hold for ever. ``actions`` and
+    ``measures`` (the measures' values after each step) are per step; None when that stretch is
+    shorter than ``min_steps``."""
+    if len(actions) != len(measures):
+        raise ValueError(f"{len(actions)} actions and {len(measures)} measure rows: one of each per step")
+    if not actions:
+        return None
+    last = np.asarray(actions[-1])
+    t = len(actions) - 1
+    while t > 0:
+        same = np.array_equal(np.asarray(actions[t - 1]), last)
+        moved = any(abs(measures[t][k] - measures[t - 1][k]) >= tol for k in measures[t] if k in measures[t - 1])
+        if not same or moved:
+            break
+        t -= 1
+    return t if len(actions) - t >= min_steps else None

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from tac_maniskill.rl.envs import make_policy_env
-from tac_maniskill.rl.episode_measures import EpisodeBest
+from tac_maniskill.rl.episode_measures import EpisodeBest, still_from
 from tac_maniskill.tasks import task
 
 
@@ -18,12 +18,16 @@ def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = Tru
     "steps"}`` (policy steps; success if the task succeeded at any step), and with
     ``progress_measures`` (a task's ``Task.progress_measures``) ``"best"``: the best value of each
     over the episode (:class:`~tac_maniskill.rl.episode_measures.EpisodeBest`). ``on_step`` is
-    called after the reset and after every step (e.g. to record a video frame)."""
+    called after the reset and after every step (e.g. to record a video frame). A failed episode
+    that ended with the policy at a fixed point (the same action, the progress measures still, for
+    at least :data:`~tac_maniskill.rl.episode_measures.STILL_MIN_STEPS` steps) also has
+    ``"still_from"``: the policy step that stretch began (:func:`~tac_maniskill.rl.episode_measures.still_from`)."""
     obs, _ = env.reset(seed=seed)
     if on_step is not None:
         on_step()
     best = EpisodeBest(progress_measures, 1) if progress_measures else None
     done, steps, ret, success, ended = False, 0, 0.0, False, []
+    actions, measures = [], []
     while not done:
         action, _ = model.predict(obs, deterministic=deterministic)
         obs, reward, terminated, truncated, info = env.step(action)
@@ -33,11 +37,16 @@ def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = Tru
         done = bool(terminated or truncated)
         if best is not None:
             ended = best.update([info], [done])
+            actions.append(np.asarray(action).copy())
+            measures.append({k: float(np.asarray(info[k]).reshape(-1)[0]) for k in progress_measures if k in info})
         if on_step is not None:
             on_step()
     out = {"return": ret, "success": success, "steps": steps}
     if best is not None:
         out["best"] = {k.removeprefix("best_"): round(v, 4) for k, v in (ended[0] if ended else {}).items()}
+        t = None if success else still_from(actions, measures)
+        if t is not None:
+            out["still_from"] = t
     return out
 
 
@@ -71,7 +80,8 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
                     video_path=None, progress: bool = False, priority_levels: int | None = None,
                     envs: EvalEnvs | None = None, split: str = "test") -> dict:
     """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return,
-    best}]}`` (``best``: the episode's best progress measures, :func:`run_policy_episode`).
+    best}]}`` (``best``: the episode's best progress measures; a failure at a fixed point also
+    ``still_from``, :func:`run_policy_episode`).
     ``envs``: keep the envs there for the next call (default: build each and close it after its episode).
     ``split="train"``: the same on training variations (e.g. to see which of them a policy fails)."""
     import imageio
@@ -91,7 +101,7 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
         if envs is None or record:
             env.close()
         results.append({"variation": int(v), "episode": e, "success": r["success"], "steps": r["steps"], "return": round(r["return"], 3),
-                        "best": r["best"]})
+                        "best": r["best"]} | ({"still_from": r["still_from"]} if "still_from" in r else {}))
     if video_path is not None and frames:
         imageio.mimsave(video_path, [f[0] if f.ndim == 4 else f for f in frames], fps=10)
     return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
