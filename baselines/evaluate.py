@@ -11,7 +11,7 @@ checked against the env's; a mismatch is an error naming the task and method the
 fits. Writes JSON with ``env_id``, ``method``, ``seed``, ``success_rate`` and per-variation
 results (a failed episode that ended with the policy at a fixed point, choosing the same
 controllers while nothing moved, has ``still_from``: the step that began); ``--video`` writes an
-MP4 of the first episode. ``--split train --variation-ids 4 9``
+MP4 of the first episode, ``--trace F.jsonl`` every episode step by step. ``--split train --variation-ids 4 9``
 runs chosen training variations instead (e.g. to see which of them a policy fails).
 
 ``--variation-group`` picks the task's group of held-out variations (button and block:
@@ -63,6 +63,8 @@ class Args:
     variation_ids: tuple[int, ...] = ()
     """evaluate these variation indices of the split instead of the first --variations"""
     video: Optional[Path] = None
+    trace: Optional[Path] = None
+    """write every episode's steps (action, TAC controllers, reward, progress measures) to this JSONL file, one episode a line"""
     deterministic: bool = True
     """the policy's most likely action (default) or, with --no-deterministic, actions sampled
     from it as in training"""
@@ -150,10 +152,11 @@ def main(args: Args) -> dict:
         torch.manual_seed(args.seed)  # sampled actions: the same seed gives the same episodes
     door = task(args.env_id).task == "door_open"
     groups = contextlib.nullcontext() if door or group is None else env_default_kwargs(args.env_id, variation_group=group)
+    traces: list | None = [] if args.trace is not None else None
     with groups:
         res = evaluate_policy(model, args.env_id, method, variations, args.episodes_per_variation, seed=args.seed, split=args.split,
                               deterministic=args.deterministic, keypoints=keypoints, priority_levels=levels,
-                              handle_family=group if door else None, video_path=args.video, progress=True)
+                              handle_family=group if door else None, video_path=args.video, progress=True, traces=traces)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
            "handle_family": group if door else None, "variation_group": group or task(args.env_id).default_group, "split": args.split,
            "keypoints": keypoints, "deterministic": args.deterministic, **res}
@@ -166,6 +169,9 @@ def main(args: Args) -> dict:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=2) + "\n")
+    if traces is not None:
+        args.trace.parent.mkdir(parents=True, exist_ok=True)
+        args.trace.write_text("".join(json.dumps(t) + "\n" for t in traces))
     return out
 
 

@@ -86,8 +86,13 @@ def test_a_failed_evaluation_episode_at_a_fixed_point_says_where_it_began():
     from tac_maniskill.rl.evaluation import evaluate_policy
 
     policy = PPO.load(Path(__file__).resolve().parents[1] / "assets/policies/TAC-BlockTumble-v1_tac_keypoints_axes_single_mixed.zip", device="cpu")
+    traces = []
     res = evaluate_policy(policy, "TAC-BlockTumble-v1", "tac_keypoints_axes", [5], episodes_per_variation=3, keypoints="ground_truth:top_center_2",
-                          priority_levels=2)
+                          priority_levels=2, traces=traces)
     ok, ok2, stuck = res["results"]
     assert ok["success"] and ok2["success"] and "still_from" not in ok and "still_from" not in ok2
     assert not stuck["success"] and stuck["steps"] == 120 and 5 <= stuck["still_from"] <= 20
+    assert [(t["variation"], t["episode"], t["success"], len(t["steps"])) for t in traces] == [(5, e, r["success"], r["steps"]) for e, r in enumerate(res["results"])]
+    tail = traces[2]["steps"][stuck["still_from"]:]
+    assert tail[0]["step"] == stuck["still_from"] and {tuple(s["controllers"]) for s in tail} == {("force(x_obj)@kp0", "none")}
+    assert max(s["tumble_angle"] for s in tail) - min(s["tumble_angle"] for s in tail) < 1e-3

@@ -62,6 +62,16 @@ def test_bare_checkpoint_with_explicit_method_evaluates(policies):
     assert res["keypoints"] == "ground_truth"
 
 
+def test_trace_writes_every_episodes_steps(policies, tmp_path):
+    res = evaluate.main(evaluate.Args(env_id="TAC-ButtonPress-v1", checkpoint=policies["bare"], method="tac_manual", variations=2,
+                                      episodes_per_variation=1, trace=tmp_path / "t" / "trace.jsonl"))
+    lines = [json.loads(x) for x in (tmp_path / "t" / "trace.jsonl").read_text().splitlines()]
+    assert [(t["variation"], t["episode"], t["success"], len(t["steps"])) for t in lines] == \
+        [(r["variation"], r["episode"], r["success"], r["steps"]) for r in res["results"]]
+    first = lines[0]["steps"][0]
+    assert first["step"] == 0 and len(first["controllers"]) >= 1 and {"tcp_to_button", "press_fraction", "reward", "action"} <= set(first)
+
+
 def test_bare_checkpoint_needs_method_and_keypoints(policies, monkeypatch):
     _no_rollout(monkeypatch)
     with pytest.raises(ValueError, match=r"has no run metadata .*pass --method \(one of \['ee_space'"):

@@ -13,7 +13,7 @@ from tac_maniskill.tasks import task
 
 
 def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = True, on_step: Callable[[], None] | None = None,
-                       progress_measures: Mapping[str, str] | None = None) -> dict:
+                       progress_measures: Mapping[str, str] | None = None, trace: list | None = None) -> dict:
     """One episode of an SB3 ``model`` in a :func:`make_policy_env` env: ``{"return", "success",
     "steps"}`` (policy steps; success if the task succeeded at any step), and with
     ``progress_measures`` (a task's ``Task.progress_measures``) ``"best"``: the best value of each
@@ -21,7 +21,9 @@ def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = Tru
     called after the reset and after every step (e.g. to record a video frame). A failed episode
     that ended with the policy at a fixed point (the same action, the progress measures still, for
     at least :data:`~tac_maniskill.rl.episode_measures.STILL_MIN_STEPS` steps) also has
-    ``"still_from"``: the policy step that stretch began (:func:`~tac_maniskill.rl.episode_measures.still_from`)."""
+    ``"still_from"``: the policy step (counted from 0) that stretch began (:func:`~tac_maniskill.rl.episode_measures.still_from`).
+    ``trace``: a list that gets one record per policy step (its number from 0, the action, the TAC
+    controllers it ran, the reward and the progress measures after it)."""
     obs, _ = env.reset(seed=seed)
     if on_step is not None:
         on_step()
@@ -39,6 +41,10 @@ def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = Tru
             ended = best.update([info], [done])
             actions.append(np.asarray(action).copy())
             measures.append({k: float(np.asarray(info[k]).reshape(-1)[0]) for k in progress_measures if k in info})
+        if trace is not None:
+            trace.append({"step": steps - 1, "action": np.asarray(action).reshape(-1).tolist(), "reward": round(float(reward), 4)}
+                         | ({"controllers": list(info["tac_controllers"])} if "tac_controllers" in info else {})
+                         | {k: round(float(np.asarray(info[k]).reshape(-1)[0]), 5) for k in (progress_measures or {}) if k in info})
         if on_step is not None:
             on_step()
     out = {"return": ret, "success": success, "steps": steps}
@@ -78,12 +84,14 @@ class EvalEnvs:
 def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_variation: int = 1, seed: int = 0,
                     deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
                     video_path=None, progress: bool = False, priority_levels: int | None = None,
-                    envs: EvalEnvs | None = None, split: str = "test") -> dict:
+                    envs: EvalEnvs | None = None, split: str = "test", traces: list | None = None) -> dict:
     """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return,
     best}]}`` (``best``: the episode's best progress measures; a failure at a fixed point also
     ``still_from``, :func:`run_policy_episode`).
     ``envs``: keep the envs there for the next call (default: build each and close it after its episode).
-    ``split="train"``: the same on training variations (e.g. to see which of them a policy fails)."""
+    ``split="train"``: the same on training variations (e.g. to see which of them a policy fails).
+    ``traces``: a list that gets ``{variation, episode, success, steps: [...]}`` per episode, the
+    per-step records of :func:`run_policy_episode`."""
     import imageio
     from tqdm import tqdm
 
@@ -95,9 +103,12 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
         kwargs = dict(env_id=env_id, method=method, split=split, variation=v, keypoints=keypoints, priority_levels=priority_levels,
                       render_mode="rgb_array" if record else None, handle_family=handle_family)
         env = envs.get(**kwargs) if envs is not None and not record else make_policy_env(**kwargs)
+        steps: list | None = [] if traces is not None else None
         r = run_policy_episode(env, model, seed + 1000 * e + v, deterministic,
                                on_step=(lambda env=env: frames.append(np.asarray(env.render()))) if record else None,
-                               progress_measures=task(env_id).progress_measures)
+                               progress_measures=task(env_id).progress_measures, trace=steps)
+        if traces is not None:
+            traces.append({"variation": int(v), "episode": e, "success": r["success"], "steps": steps})
         if envs is None or record:
             env.close()
         results.append({"variation": int(v), "episode": e, "success": r["success"], "steps": r["steps"], "return": round(r["return"], 3),
