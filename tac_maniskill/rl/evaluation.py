@@ -37,14 +37,15 @@ def run_policy_episode(env: gym.Env, model, seed: int, deterministic: bool = Tru
         ret += float(reward)
         success = success or bool(np.asarray(info.get("success", False)).item())
         done = bool(terminated or truncated)
+        measured = {k: float(np.asarray(info[k]).reshape(-1)[0]) for k in progress_measures or {} if k in info}
         if best is not None:
             ended = best.update([info], [done])
             actions.append(np.asarray(action).copy())
-            measures.append({k: float(np.asarray(info[k]).reshape(-1)[0]) for k in progress_measures if k in info})
+            measures.append(measured)
         if trace is not None:
             trace.append({"step": steps - 1, "action": np.asarray(action).reshape(-1).tolist(), "reward": round(float(reward), 4)}
                          | ({"controllers": list(info["tac_controllers"])} if "tac_controllers" in info else {})
-                         | {k: round(float(np.asarray(info[k]).reshape(-1)[0]), 5) for k in (progress_measures or {}) if k in info})
+                         | {k: round(v, 5) for k, v in measured.items()})
         if on_step is not None:
             on_step()
     out = {"return": ret, "success": success, "steps": steps}
