@@ -13,7 +13,9 @@ command that made it). ``clone``: a ``pretrain_bc.py`` behaviour clone (``<out>.
 demonstrations kept, arguments) as the sidecar. ``keypoint-net``: ``final.pt`` of a finished REINFORCE run →
 ``assets/reinforce/<env id>[-<family>].pt`` (fp16 weights; ``policy`` rewritten to the shipped
 copy of the frozen policy, which must exist); ``--resume-point``: an unfinished run's latest
-checkpoint instead, which is then evaluated as shipped (``<name>.eval.json`` beside it).
+checkpoint instead, and ``--iteration N`` the ψθ a run kept at its held-out evaluation of
+iteration N (``eval_checkpoints/it<NNNN>.pt``, finished run or not); either is then evaluated as
+shipped (``<name>.eval.json`` beside it).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import shutil
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Union
+from typing import Annotated, Optional, Union
 
 import torch
 import tyro
@@ -51,6 +53,8 @@ class KeypointNet:
     """the shipped frozen policy it was trained with"""
     resume_point: bool = False
     """ship the run's checkpoints/latest.pt (the run goes on), evaluated as shipped on the held-out variations (<name>.eval.json)"""
+    iteration: Optional[int] = None
+    """ship the ψθ the run kept at its held-out evaluation of this iteration (eval_checkpoints/it<NNNN>.pt), evaluated as shipped"""
     episodes_per_variation: int = 3
     variations: int = 15
     """--resume-point: the held-out variations evaluated (the first N of the test split)"""
@@ -121,33 +125,47 @@ def ship_clone(checkpoint: Path, name: str = "") -> Path:
     return _ship_policy_zip(checkpoint, {**meta, "from_clone": str(checkpoint), "trained_on": TRAINED_ON}, name)
 
 
-def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episodes_per_variation: int = 3, variations: int = 15) -> Path:
-    if not policy.exists() or not policy.with_suffix(".json").exists():
-        raise FileNotFoundError(f"ship the frozen policy first: {policy} (and its .json) not found")
-    if resume_point:
-        state_path, latest = run / "state.json", run / "checkpoints" / "latest.pt"
-        if not state_path.exists() or not latest.exists():
-            raise FileNotFoundError(f"{run}: --resume-point needs a REINFORCE run's state.json and checkpoints/latest.pt")
-        import evaluate_keypoints
-
-        cfg = json.loads(state_path.read_text())["config"]
-        # the settings a resume point is evaluated under, from its run's state.json; without the optimiser's state
-        ck = {k: v for k, v in evaluate_keypoints.run_settings(latest, torch.load(latest, weights_only=False)).items()
-              if k not in ("opt", "sched", "baseline", "iteration")}
-        record = {"env_id": cfg["env_id"], "handle_family": cfg["handle_family"], "seed": cfg["seed"], "iterations": ck["iterations"],
-                  "of_iterations": cfg["iterations"], "unfinished": True}
-    else:
+def _keypoint_net_source(run: Path, resume_point: bool, iteration: int | None) -> tuple[dict, dict]:
+    """The ψθ checkpoint to ship (with its settings) and the record that goes with it."""
+    if resume_point and iteration is not None:
+        raise ValueError(f"--resume-point and --iteration {iteration} name two checkpoints: give one")
+    if not resume_point and iteration is None:
         _finished(run)
         ck = torch.load(run / "final.pt", weights_only=False)
         final = json.loads((run / "final.json").read_text())
-        record = {k: final[k] for k in ("env_id", "handle_family", "seed", "iterations", "wall_s")} | {"held_out_success": final["eval"]["success_rate"]}
+        return ck, {k: final[k] for k in ("env_id", "handle_family", "seed", "iterations", "wall_s")} | {"held_out_success": final["eval"]["success_rate"]}
+    import evaluate_keypoints
+    from train_keypoints_reinforce import eval_checkpoint_path
+
+    state_path = run / "state.json"
+    path = run / "checkpoints" / "latest.pt" if resume_point else eval_checkpoint_path(run, iteration)
+    if not state_path.exists() or not path.exists():
+        kept = sorted(p.name for p in (run / "eval_checkpoints").glob("it*.pt")) if iteration is not None else []
+        raise FileNotFoundError(f"{run}: {'--resume-point' if resume_point else f'--iteration {iteration}'} needs a REINFORCE run's "
+                                f"state.json and {path.relative_to(run)}" + (f" (kept: {', '.join(kept) or 'none'})" if iteration is not None else ""))
+    state = json.loads(state_path.read_text())
+    cfg = state["config"]
+    # the settings the checkpoint is evaluated under (a resume point's from its run's state.json), without the optimiser's state
+    ck = {k: v for k, v in evaluate_keypoints.run_settings(path, torch.load(path, weights_only=False)).items()
+          if k not in ("opt", "sched", "baseline", "iteration")}
+    return ck, {"env_id": cfg["env_id"], "handle_family": cfg["handle_family"], "seed": cfg["seed"], "iterations": ck["iterations"],
+                "of_iterations": cfg["iterations"], "unfinished": not state.get("finished", False)}
+
+
+def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episodes_per_variation: int = 3, variations: int = 15,
+                      iteration: int | None = None) -> Path:
+    if not policy.exists() or not policy.with_suffix(".json").exists():
+        raise FileNotFoundError(f"ship the frozen policy first: {policy} (and its .json) not found")
+    ck, record = _keypoint_net_source(run, resume_point, iteration)
     ck["net"] = {k: v.half() for k, v in ck["net"].items()}
     ck["policy"] = str(policy)
     name = ck["env_id"] + (f"-{ck['handle_family']}" if ck.get("handle_family") else "")
     dest = assets_dir() / "reinforce" / f"{name}.pt"
     dest.parent.mkdir(parents=True, exist_ok=True)
     torch.save(ck, dest)
-    if resume_point:  # the number that goes with the file is the shipped (fp16) copy's own
+    if resume_point or iteration is not None:  # the number that goes with the file is the shipped (fp16) copy's own
+        import evaluate_keypoints
+
         ev = evaluate_keypoints.main(evaluate_keypoints.Args(env_id=ck["env_id"], handle_family=ck["handle_family"], keypoint_net=dest,
                                                              variations=variations, episodes_per_variation=episodes_per_variation,
                                                              out=dest.with_name(f"{name}.eval.json")))
@@ -162,7 +180,7 @@ def main(args: Policy | Clone | KeypointNet) -> Path:
     elif isinstance(args, Clone):
         dest = ship_clone(args.checkpoint, args.name)
     else:
-        dest = ship_keypoint_net(args.run, args.policy, args.resume_point, args.episodes_per_variation, args.variations)
+        dest = ship_keypoint_net(args.run, args.policy, args.resume_point, args.episodes_per_variation, args.variations, args.iteration)
     print(f"shipped {dest}")
     return dest
 

@@ -21,6 +21,9 @@ optimiser, schedule, baseline; every ``--checkpoint-every`` iterations, atomical
 ``state.json`` (per-iteration mean return and sampled success, evaluations, wall time),
 ``episodes.jsonl`` (per iteration, each training episode's variation, cell, point in the object
 frame and outcome),
+``eval_checkpoints/it<NNNN>.pt`` (ψθ's weights in float16 at each held-out evaluation, with
+the settings ``evaluate_keypoints.py`` and ``ship.py keypoint-net --iteration`` read, so the
+best evaluation of a long run can be shipped after the run has moved on),
 ``tb/`` (TensorBoard), ``final.pt`` + ``final.json`` when done, and PNGs: ``curve.png``
 (success vs iteration) and ``keypoints.png`` (the greedy keypoint and ψθ's heat map on test
 images). ``--resume`` continues an interrupted run from its last checkpoint (at most one
@@ -276,6 +279,20 @@ def evaluate_pool(args: Args, pool: RolloutPool, net: KeypointNet, variations, s
     return {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
 
 
+def keypoint_net_record(args: Args, net: KeypointNet, iterations: int, half: bool = False) -> dict:
+    """ψθ's weights with the settings it was trained under (what ``final.pt``, an evaluation
+    checkpoint and a shipped copy hold); ``half``: the weights in float16."""
+    weights = {k: v.half() if half else v for k, v in net.state_dict().items()}
+    return {"net": weights, "num_keypoints": net.num_keypoints, "env_id": args.env_id, "handle_family": args.handle_family,
+            "object_cells": args.object_cells, "sampled_actions": args.sampled_actions, "policy": str(args.policy),
+            "iterations": iterations}
+
+
+def eval_checkpoint_path(run: Path, iteration: int) -> Path:
+    """Where a run keeps ψθ as it was evaluated at ``iteration``."""
+    return Path(run) / "eval_checkpoints" / f"it{iteration:04d}.pt"
+
+
 def save_checkpoint(path: Path, net, opt, sched, baseline: ReturnBaseline, iteration: int) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".tmp")
@@ -408,6 +425,10 @@ def main(args: Args) -> Path:
                 state["evals"].append({"iteration": it + 1, "success_rate": res["success_rate"], "wall_s": round(time.time() - t_start, 1),
                                        "results": res["results"]})
                 writer.add_scalar("eval/success_rate", res["success_rate"], it + 1)
+                ev_path = eval_checkpoint_path(out, it + 1)
+                ev_path.parent.mkdir(exist_ok=True)
+                torch.save(keypoint_net_record(args, net, it + 1, half=True), ev_path.with_suffix(".tmp"))
+                ev_path.with_suffix(".tmp").replace(ev_path)
             state["iteration"] = it + 1
             state["wall_s"] = round(time.time() - t_start, 1)
             if (it + 1) % args.checkpoint_every == 0 or it + 1 in (end, args.iterations):
@@ -424,9 +445,7 @@ def main(args: Args) -> Path:
     net.eval()
     final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
     plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")
-    torch.save({"net": net.state_dict(), "num_keypoints": 1, "env_id": args.env_id, "handle_family": args.handle_family,
-                "object_cells": args.object_cells, "sampled_actions": args.sampled_actions,
-                "policy": str(args.policy), "iterations": state["iteration"]}, out / "final.pt")
+    torch.save(keypoint_net_record(args, net, state["iteration"]), out / "final.pt")
     write_json(out / "final.json", {"env_id": args.env_id, "handle_family": args.handle_family, "seed": args.seed,
                                     "policy": str(args.policy), "iterations": state["iteration"], "wall_s": state["wall_s"],
                                     "eval": final})

@@ -139,7 +139,7 @@ def test_trainer_refuses_bad_input(tmp_path, single_keypoint_policy):
         T.main(T.Args(env_id="TAC-BlockTumble-v1", policy=tmp_path / "none.zip", run_dir=tmp_path))
 
 
-def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
+def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy, monkeypatch):
     kw = dict(env_id="TAC-BlockTumble-v1", policy=single_keypoint_policy, run_dir=tmp_path, episodes_per_iteration=2,
               eval_every=2, eval_variations=1, threads=1, workers=0, object_cells=True)
     # a run stopped after one iteration (as if killed) ...
@@ -212,6 +212,23 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy):
     shutil.copy(out / "checkpoints" / "latest.pt", loose)
     with pytest.raises(ValueError, match="names no frozen policy"):
         evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", keypoint_net=loose, variations=1))
+    # ψθ as evaluated at iteration 2 is kept (float16, with its settings) and ships as it is, evaluated as shipped
+    kept = torch.load(out / "eval_checkpoints" / "it0002.pt", weights_only=False)
+    final_net = torch.load(out / "final.pt", weights_only=False)["net"]
+    assert kept["iterations"] == 2 and kept["env_id"] == "TAC-BlockTumble-v1" and kept["policy"] == str(single_keypoint_policy)
+    assert kept["net"].keys() == final_net.keys()
+    assert all(v.dtype == torch.float16 and torch.equal(v, final_net[k].half()) for k, v in kept["net"].items())
+    import ship
+
+    monkeypatch.setattr(ship, "assets_dir", lambda: tmp_path / "shipped")
+    with pytest.raises(FileNotFoundError, match=r"--iteration 1 needs .*eval_checkpoints/it0001.pt \(kept: it0002.pt\)"):
+        ship.main(ship.KeypointNet(run=out, policy=single_keypoint_policy, iteration=1))
+    with pytest.raises(ValueError, match="name two checkpoints"):
+        ship.main(ship.KeypointNet(run=out, policy=single_keypoint_policy, iteration=2, resume_point=True))
+    dest = ship.main(ship.KeypointNet(run=out, policy=single_keypoint_policy, iteration=2, variations=1, episodes_per_variation=1))
+    record = json.loads(dest.with_suffix(".json").read_text())
+    assert record["iterations"] == 2 and not record["unfinished"] and record["held_out_episodes"] == 1
+    assert record["held_out_success"] == json.loads((dest.parent / record["evaluation"]).read_text())["success_rate"]
     gt = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                          policy=single_keypoint_policy, variations=1))
     assert gt["source"] == "ground_truth" and len(gt["results"]) == 1
