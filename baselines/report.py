@@ -16,13 +16,16 @@ train_ppo's defaults) and ``<out>/curves_<env id>.png`` (success vs env steps, m
 seeds, every group) and ``<out>/in_progress.md`` (each unfinished run: its steps so far of its
 budget and its latest held-out evaluation, so a grid can be watched while it runs; its runs are
 in no other table until they finish). Each finished run's config and history is copied to
-``<out>/runs/<env id>/<exp name>/seed<k>.json``, and the copies already there are reported too
+``<out>/runs/<env id>/<exp name>/seed<k>.json``, with its trained policy beside it
+(``seed<k>.final.zip``, the run's ``final.zip``, a few hundred kB, and its config as
+``seed<k>.final.json``: a clean clone can evaluate it without the run folder), and the copies already there are reported too
 (``--no-keep-committed`` reports only what is under ``--run-dir``).
 """
 
 from __future__ import annotations
 
 import json
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,6 +33,7 @@ import numpy as np
 import tyro
 
 import train_ppo
+from tac_maniskill.rl.runs import committed_run_records
 from tac_maniskill.rl.envs import DEFAULT_KEYPOINTS, KEYPOINT_METHODS, METHODS
 from tac_maniskill.tasks import ENV_IDS, REGISTRY
 
@@ -179,7 +183,7 @@ def progress_table(rows: list[dict]) -> str:
 def _committed_runs(out: Path) -> dict:
     """The copies an earlier report wrote to ``<out>/runs/<env id>/<exp name>/seed<k>.json``."""
     found = {}
-    for path in sorted((out / "runs").glob("*/*/seed*.json")):
+    for path in committed_run_records(out / "runs"):
         run = json.loads(path.read_text())
         if not (isinstance(run, dict) and "config" in run and "evals" in run):
             raise ValueError(f"{path} is an evaluation history without its run's config (written by an earlier report.py); "
@@ -227,6 +231,10 @@ def load_runs(run_dirs: list[Path], out: Path | None = None, sampled_dir: Path |
             dest = out / "runs" / env_id / name / f"{seed}.json"
             dest.parent.mkdir(parents=True, exist_ok=True)
             dest.write_text(json.dumps({"config": config, "evals": evals}, indent=2) + "\n")
+            policy = Path(source) / "final.zip"
+            if policy.is_file():  # with its config as the metadata evaluate.py --checkpoint looks for beside a zip
+                shutil.copyfile(policy, dest.with_name(f"{seed}.final.zip"))
+                dest.with_name(f"{seed}.final.json").write_text(json.dumps(config, indent=2) + "\n")
     return runs
 
 

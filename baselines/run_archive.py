@@ -29,7 +29,7 @@ from typing import Union
 import tyro
 
 from tac_maniskill.rl.carry import CARRY_SUFFIX, read_compact, write_compact
-from tac_maniskill.rl.runs import write_json
+from tac_maniskill.rl.runs import committed_run_records, write_json
 
 #: the files of a run folder that resume it ...
 RESUME_FILES = ("config.json", "state.json", "eval.json", "episodes.jsonl")
@@ -128,7 +128,7 @@ def finished_markers(records: Path, run_dir: Path) -> list[str]:
     ``report.py``) that ``run_dir`` lacks, write its folder's ``config.json``, ``eval.json`` and a
     finished ``state.json``, so ``train_ppo --resume`` skips it instead of training it again."""
     written = []
-    for path in sorted(Path(records).glob("*/*/seed*.json")):
+    for path in committed_run_records(records):
         folder = Path(run_dir) / path.parts[-3] / path.parts[-2] / path.stem
         if (folder / "state.json").exists():
             continue

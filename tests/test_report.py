@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 import report
+from tac_maniskill.rl.checkpoints import find_checkpoint_metadata
 
 
 def _evals(points):
@@ -103,6 +104,7 @@ def test_runs_are_grouped_by_their_config_not_by_their_name(tmp_path):
     (d / "state.json").write_text(json.dumps({"finished": True}))
     (d / "config.json").write_text(json.dumps({"env_id": "TAC-BlockTumble-v1", "method": "tac_manual", "obs_norm": "none", "tag": "obs_raw",
                                                "ent_coef": None, "priority_levels": None}))
+    (d / "final.zip").write_bytes(b"a trained policy")
     block = _report(tmp_path, runs)["TAC-BlockTumble-v1"]
     assert block["manual_lr1e3"]["method"] == "tac_manual" and block["manual_lr1e3"]["settings"] == {"learning_rate": 1e-3}
     assert block["tac_manual+obs_raw"]["settings"] == {"obs_norm": "none"} and block["tac_manual+obs_raw"]["sampled"]["mean"] == 0.6
@@ -114,6 +116,15 @@ def test_runs_are_grouped_by_their_config_not_by_their_name(tmp_path):
     assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | not run |" in scratch
     copy = json.loads((tmp_path / "out" / "runs" / "TAC-BlockTumble-v1" / "manual_lr1e3" / "seed0.json").read_text())
     assert copy["config"]["learning_rate"] == 1e-3 and copy["evals"][-1]["success_rate"] == 0.3  # the copy keeps the config
+    # the trained policy comes along where the run has one
+    kept = tmp_path / "out" / "runs" / "TAC-BlockTumble-v1" / "tac_manual+obs_raw" / "seed0.final.zip"
+    assert kept.read_bytes() == b"a trained policy"
+    meta = find_checkpoint_metadata(kept)  # what evaluate.py --checkpoint reads
+    assert meta["env_id"] == "TAC-BlockTumble-v1" and meta["method"] == "tac_manual" and meta["obs_norm"] == "none"
+    assert not (tmp_path / "out" / "runs" / "TAC-BlockTumble-v1" / "manual_lr1e3" / "seed0.final.zip").exists()
+    # a second report reads the committed copies beside the kept policy's metadata, and reports the same
+    again = _report(tmp_path, tmp_path / "no_runs", keep_committed=True)["TAC-BlockTumble-v1"]
+    assert again["tac_manual+obs_raw"] == block["tac_manual+obs_raw"]
 
 
 def test_a_group_is_one_configuration_and_one_run_per_name_and_seed(tmp_path):

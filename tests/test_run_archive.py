@@ -60,6 +60,7 @@ def test_a_committed_finished_run_is_skipped_by_resume(tmp_path):
     record = records / "TAC-ButtonPress-v1" / "ee_space" / "seed0.json"
     record.parent.mkdir(parents=True)
     record.write_text(json.dumps({"config": config, "evals": [{"env_steps": 240, "success_rate": 1.0}]}))
+    record.with_name("seed0.final.json").write_text(json.dumps(config))  # a kept policy's metadata (report.py): no run of its own
 
     assert archive.restore(tmp_path / "empty_store", runs, records)["finished_markers"] == [str(runs / "TAC-ButtonPress-v1" / "ee_space" / "seed0")]
     out = train_ppo.main(train_ppo.Args.for_task(**_ppo_kw(runs), resume=True))

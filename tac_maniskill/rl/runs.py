@@ -20,6 +20,14 @@ def check_exp_name(name: str) -> str:
     return name
 
 
+def committed_run_records(records) -> list:
+    """The finished-run copies ``report.py`` keeps, ``<records>/<env id>/<exp name>/seed<k>.json``
+    (not the ``seed<k>.final.json`` metadata of a kept policy beside them), sorted."""
+    from pathlib import Path
+
+    return [p for p in sorted(Path(records).glob("*/*/seed*.json")) if p.stem.removeprefix("seed").isdigit()]
+
+
 class CorruptRunFile(ValueError):
     """A run directory's JSON file that cannot be read; the message names it and what to do."""
 
