@@ -12,7 +12,10 @@ descriptor provider's keypoint of the same name (no learning), the paper's compa
 ``--source ground_truth``: the generator's semantic point (the policy's training condition).
 ``--episodes-per-variation`` episodes (default one) on each of the ``--variations`` held-out test
 variations; writes JSON with ``env_id``, ``handle_family``, ``source``, ``success_rate`` and
-per-episode results (``variation``, ``episode``).
+per-episode results (``variation``, ``episode``; learned keypoints also ``distance_m``, the
+chosen point's distance from the ground-truth keypoint at reset). ``--overlay F.png`` (learned
+keypoints) draws every evaluated image with ψθ's chosen cell, the ground-truth keypoint projected
+into it and their distance, over ψθ's heat map.
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ class Args:
     was trained (learned), else greedy"""
     seed: int = 0
     out: Optional[Path] = None
+    overlay: Optional[Path] = None
+    """--source learned: a PNG of the evaluated images, ψθ's chosen cell against the ground-truth keypoint"""
 
 
 class SelectKeypoint:
@@ -96,6 +101,8 @@ def main(args: Args) -> dict:
     else:
         if args.policy is None:
             raise ValueError(f"--source {args.source} needs --policy (the frozen single-keypoint policy)")
+        if args.overlay is not None:
+            raise ValueError(f"--overlay draws ψθ's choices: it needs --source learned, not {args.source}")
         policy_path = args.policy
     learned = args.source == "learned"
     sampled = args.sampled_actions
@@ -105,16 +112,18 @@ def main(args: Args) -> dict:
                    object_cells=bool(ck.get("object_cells", False)) if learned else False, sampled_actions=sampled)
     T._validate(targs)
     policy, meta = T.load_frozen_policy(targs)
-    name = meta["keypoints"].split(":", 1)[1]
+    name = T.policy_keypoint(meta)
     if args.source == "learned":
         net = KeypointNet.from_state_dict(ck["net"])
         net.eval()
-    results = []
+    results, samples = [], []
     runs = [(v, k) for v in range(args.variations) for k in range(args.episodes_per_variation)]
     for v, k in tqdm(runs, desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
         seed = args.seed + 1000 * k
         if args.source == "learned":
-            res = T.evaluate_greedy(targs, net, policy, [v], seed=seed)["results"][0]
+            ev = T.evaluate_greedy(targs, net, policy, [v], seed=seed, keep_samples=args.overlay is not None, truth=name)
+            res = ev["results"][0]
+            samples += ev.get("samples", [])
         else:
             provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
             env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
@@ -131,6 +140,11 @@ def main(args: Args) -> dict:
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1) + "\n")
+    if args.overlay is not None:
+        args.overlay.parent.mkdir(parents=True, exist_ok=True)
+        T.plot_keypoints(net, samples, results, args.overlay, f"{args.env_id} {args.handle_family or ''}\n{args.keypoint_net}\n"
+                         f"held-out success {out['success_rate']:.2f}, mean distance from {name} "
+                         f"{100 * np.mean([r['distance_m'] for r in results]):.1f} cm", n=len(samples), per_row=5)
     return out
 
 

@@ -143,6 +143,12 @@ def load_frozen_policy(args: Args):
     return PPO.load(args.policy, device="cpu"), meta
 
 
+def policy_keypoint(meta: dict) -> str:
+    """The semantic keypoint a single-keypoint policy was trained with (its metadata's
+    ``ground_truth:<name>`` or ``jittered:<name>``)."""
+    return str(meta["keypoints"]).split(":", 1)[1]
+
+
 def _validate(args: Args) -> None:
     if args.env_id not in ENV_IDS:
         raise ValueError(f"unknown env id {args.env_id!r}; allowed {list(ENV_IDS)}")
@@ -249,9 +255,12 @@ def run_episode(env, policy, provider: LearnedKeypoints, seed: int, sampled: boo
     return {**r, "sample": provider.last}
 
 
-def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int = 0, keep_samples: bool = False) -> dict:
-    """Greedy-keypoint success on held-out test variations (one episode each)."""
-    provider = LearnedKeypoints(net, mode="greedy", object_cells=args.object_cells)
+def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int = 0, keep_samples: bool = False,
+                    truth: str | None = None) -> dict:
+    """Greedy-keypoint success on held-out test variations (one episode each); with ``truth``
+    (the policy's semantic keypoint name) each result also has ``distance_m``, the chosen point's
+    distance from that ground-truth keypoint at reset."""
+    provider = LearnedKeypoints(net, mode="greedy", object_cells=args.object_cells, truth=None if truth is None else [truth])
     results, samples = [], []
     for v in variations:
         env = make_env(args, provider, split="test", variation=v)
@@ -260,6 +269,8 @@ def evaluate_greedy(args: Args, net: KeypointNet, policy, variations, seed: int 
         results.append({"variation": int(v), "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"],
                         "cell": int(r["sample"].cells[0, 0]), "on_object": bool(r["sample"].on_object[0, 0]),
                         "point": [round(float(x), 4) for x in r["sample"].points[0, 0]]})
+        if truth is not None:
+            results[-1]["distance_m"] = round(float((r["sample"].points[0, 0] - r["sample"].truth[0, 0]).norm()), 4)
         if keep_samples:
             samples.append(r["sample"])
     out = {"success_rate": float(np.mean([r["success"] for r in results])), "results": results}
@@ -329,31 +340,42 @@ def plot_curve(state: dict, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def plot_keypoints(net: KeypointNet, samples, results, path: Path, title: str, n: int = 6) -> None:
-    """Test images with ψθ's heat map and the greedy cell (green: the episode succeeded)."""
+def plot_keypoints(net: KeypointNet, samples, results, path: Path, title: str, n: int = 6, per_row: int = 6) -> None:
+    """The first ``n`` test images, each over ψθ's heat map: the greedy cell (green box: the
+    episode succeeded, red: it failed) and, where the samples have it, the ground-truth keypoint
+    projected into the image (cyan cross) with its 3D distance from the chosen point."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from tac_maniskill.keypoints.geometry import PIXEL_CENTER, project, world_to_camera
+
     n = min(n, len(samples))
-    fig, axes = plt.subplots(2, n, figsize=(2.2 * n, 4.6), squeeze=False)
+    cols = min(n, per_row)
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(2 * rows, cols, figsize=(2.2 * cols, 4.6 * rows), squeeze=False)
+    for ax in axes.flat:
+        ax.axis("off")
     for i in range(n):
         s, r = samples[i], results[i]
         with torch.no_grad():
             probs = masked_logits(net(image_to_input(s.rgb)), s.allowed).softmax(-1)[0, 0].reshape(32, 32)
-        cell = int(s.cells[0, 0])
-        cy, cx = divmod(cell, 32)
-        for row, img in ((0, s.rgb[0].numpy()), (1, None)):
-            ax = axes[row, i]
-            if img is not None:
-                ax.imshow(img)
-                ax.add_patch(plt.Rectangle((cx * 4 - 0.5, cy * 4 - 0.5), 4, 4, fill=False, lw=2, ec="lime" if r["success"] else "red"))
-                ax.set_title(f"v{r['variation']} {'ok' if r['success'] else 'fail'}", fontsize=8)
-            else:
-                ax.imshow(probs.numpy(), cmap="magma")
-                ax.set_title("ψθ softmax", fontsize=8)
-            ax.axis("off")
+        cy, cx = divmod(int(s.cells[0, 0]), 32)
+        top, bottom = axes[2 * (i // cols), i % cols], axes[2 * (i // cols) + 1, i % cols]
+        top.imshow(s.rgb[0].numpy())
+        top.add_patch(plt.Rectangle((cx * 4 - 0.5, cy * 4 - 0.5), 4, 4, fill=False, lw=2, ec="lime" if r["success"] else "red"))
+        label = f"v{r['variation']} {'ok' if r['success'] else 'fail'}"
+        if s.truth is not None and s.K is not None:
+            uv, z = project(world_to_camera(s.truth[0], s.E[0]), s.K[0])
+            if z[0] > 0:
+                u, v = (uv[0] - PIXEL_CENTER).tolist()  # pixel index coordinates, as imshow draws them
+                top.plot([u], [v], marker="x", ms=7, mew=2, color="cyan")
+                bottom.plot([(u + 0.5) / 4 - 0.5], [(v + 0.5) / 4 - 0.5], marker="x", ms=7, mew=2, color="cyan")  # 4×4-pixel cells
+            label += f" {100 * float((s.points[0, 0] - s.truth[0, 0]).norm()):.1f} cm"
+        top.set_title(label, fontsize=8)
+        bottom.imshow(probs.numpy(), cmap="magma")
+        bottom.set_title("ψθ softmax", fontsize=8)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -443,7 +465,8 @@ def main(args: Args) -> Path:
         print(f"stopped: {out} at iteration {state['iteration']} of {args.iterations} (--resume continues it)")
         return out
     net.eval()
-    final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True)
+    final = evaluate_greedy(args, net, policy, range(args.eval_variations), seed=args.seed, keep_samples=True,
+                            truth=policy_keypoint(meta))
     plot_keypoints(net, final.pop("samples"), final["results"], out / "keypoints.png", title + f": held-out success {final['success_rate']:.2f}")
     torch.save(keypoint_net_record(args, net, state["iteration"]), out / "final.pt")
     write_json(out / "final.json", {"env_id": args.env_id, "handle_family": args.handle_family, "seed": args.seed,

@@ -13,6 +13,7 @@ import torch
 
 import tac_maniskill  # noqa: F401
 from tac_maniskill.assets.variations import load_variations
+from tac_maniskill.keypoints.geometry import project, world_to_camera
 from tac_maniskill.reinforce.keypoint_net import GRID, KeypointNet
 from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
 from tac_maniskill.reinforce.reinforce import ReturnBaseline, log_prob, make_optimizer, reinforce_loss
@@ -103,6 +104,19 @@ def test_learned_provider_lifts_the_chosen_cell_onto_the_object():
     assert bool(provider.last.on_object[0, 0])
     block_centre = u.block.pose.p[0]
     assert (pts[0, 0] - block_centre).norm() < 0.15  # on the block (sides <= 16 cm)
+    # the camera kept with the sample projects the lifted point back into its cell (what the overlays draw with)
+    uv, z = project(world_to_camera(provider.last.points[0], provider.last.E[0]), provider.last.K[0])
+    assert z[0] > 0 and int(uv[0, 0] // 4) == c // 4 and int(uv[0, 1] // 4) == v // 4
+    # with truth, the ground-truth keypoint of that name at the moment of the choice comes along
+    named = LearnedKeypoints(net, mode="greedy", truth=["top_center_2"])
+    named.choose = provider.choose
+    named(u)
+    k = list(u.keypoint_names).index("top_center_2")
+    assert torch.allclose(named.last.truth[0, 0], u.semantic_keypoints()[0, k].cpu())
+    with pytest.raises(ValueError, match="not among this env's keypoints"):
+        LearnedKeypoints(net, truth=["handle_top"])(u)
+    with pytest.raises(ValueError, match="one semantic keypoint name per ψθ output"):
+        LearnedKeypoints(net, truth=["top_center_2", "top_center_1"])
     torch.manual_seed(1)
     net = KeypointNet()
     draws = [LearnedKeypoints(net, mode="sample", generator=torch.Generator().manual_seed(s)) for s in (0, 0, 1)]
@@ -198,9 +212,14 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy, mo
     final = json.loads((out / "final.json").read_text())
     assert 0.0 <= final["eval"]["success_rate"] <= 1.0
     res = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", keypoint_net=out / "final.pt", variations=1,
-                                                          out=tmp_path / "e.json"))
+                                                          out=tmp_path / "e.json", overlay=tmp_path / "overlay.png"))
     assert res["source"] == "learned" and res["keypoint"] == "top_center_2"
+    assert (tmp_path / "overlay.png").stat().st_size > 1000 and 0.0 <= res["results"][0]["distance_m"] < 0.3  # on the block
+    assert final["eval"]["results"][0]["distance_m"] == res["results"][0]["distance_m"]  # the run's own final evaluation measured it too
     assert json.loads((tmp_path / "e.json").read_text())["success_rate"] == res["success_rate"]
+    with pytest.raises(ValueError, match="--overlay draws ψθ's choices: it needs --source learned"):
+        evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth", policy=single_keypoint_policy,
+                                                        overlay=tmp_path / "o.png"))
     with pytest.raises(ValueError, match="was trained for env_id"):
         evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-DoorOpen-v1", keypoint_net=out / "final.pt", variations=1))
     # the run's resume point (the same weights at the end) evaluates the same, its settings read from the run's state.json

@@ -48,6 +48,11 @@ class KeypointSample:
     #: (B, K, 3) the points in the object's frame when they were chosen (m; the env's
     #: ``object_pose_matrix``: the door's handle, the block, the button's box), None for an env without one
     points_object: torch.Tensor | None = None
+    K: torch.Tensor | None = None  #: (B, 3, 3) the camera's intrinsics (OpenCV)
+    E: torch.Tensor | None = None  #: (B, 3, 4) the camera's extrinsics, world → camera (OpenCV)
+    #: (B, K, 3) world, m: the ground-truth semantic keypoints of the provider's ``truth`` names at
+    #: the moment of the choice (evaluation only), None without them
+    truth: torch.Tensor | None = None
 
 
 def image_to_input(rgb: torch.Tensor) -> torch.Tensor:
@@ -104,14 +109,19 @@ class LearnedKeypoints:
         object_cells: restrict the softmax to cells that hold object pixels (segmentation), so
             that every choice lands on the object; off (the paper's softmax over all 32×32
             cells) by default.
+        truth: names of the env's semantic keypoints, one per output, that each choice is
+            compared with (recorded in ``last.truth``; for evaluation, never seen by ψθ).
     """
 
     refresh = "reset"
 
     def __init__(self, net: KeypointNet, mode: str = "sample", camera: str = "base_camera", generator: torch.Generator | None = None,
-                 object_cells: bool = False):
+                 object_cells: bool = False, truth: list[str] | None = None):
         if mode not in MODES:
             raise ValueError(f"mode={mode!r}: allowed {list(MODES)}")
+        if truth is not None and len(truth) != net.num_keypoints:
+            raise ValueError(f"truth={truth}: one semantic keypoint name per ψθ output ({net.num_keypoints})")
+        self.truth = truth
         self.net = net
         self.mode = mode
         self.camera = camera
@@ -153,8 +163,16 @@ class LearnedKeypoints:
         if not ok.all():
             anything, _ = superpixel_points(points, valid, cells)  # the cell's own surface, object or not
             targets = torch.where(ok[..., None], targets, anything)
+        truth = None
+        if self.truth is not None:
+            names = list(env.keypoint_names)
+            unknown = [n for n in self.truth if n not in names]
+            if unknown:
+                raise ValueError(f"truth={self.truth}: {unknown} not among this env's keypoints {names}")
+            truth = env.semantic_keypoints().cpu()[:, [names.index(n) for n in self.truth]]
         self.last = KeypointSample(rgb=rgb, cells=cells, points=targets, on_object=ok, mask=mask, allowed=allowed,
-                                   points_object=points_in_object_frame(env, targets))
+                                   points_object=points_in_object_frame(env, targets), K=cam["K"].cpu(), E=cam["E"].cpu(),
+                                   truth=truth)
         self.seconds += time.perf_counter() - t0
         return targets.to(env.device)
 
