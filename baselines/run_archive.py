@@ -101,19 +101,26 @@ def _copy_resume_point(src: Path, dest: Path) -> None:
 
 def save(run_dir: Path, store: Path) -> dict[str, list[str]]:
     """Copy every unfinished run's resume point from ``run_dir`` to ``store`` (replacing the
-    stored one; one with a file over :data:`MAX_FILE_BYTES` is skipped and listed); drop stored
-    runs that are finished in ``run_dir`` now. Returns what it did."""
+    stored one; one with a file over :data:`MAX_FILE_BYTES` is skipped and listed, one stored at
+    the same progress is left as it is: rewriting it would only churn the committed files); drop
+    stored runs that are finished in ``run_dir`` now. Returns what it did, ``saved`` entries
+    with the size written."""
     run_dir, store = Path(run_dir), Path(store)
-    done: dict[str, list[str]] = {"saved": [], "skipped": [], "dropped": []}
+    done: dict[str, list[str]] = {"saved": [], "unchanged": [], "skipped": [], "dropped": []}
     for rel, state in unfinished_runs(run_dir).items():
         dest = store / rel
+        stored = _state(dest)
+        if stored is not None and progress(stored) == progress(state):
+            done["unchanged"].append(f"{rel} at {progress(state)}")
+            continue
         dest.parent.mkdir(parents=True, exist_ok=True)
         try:
             _copy_resume_point(run_dir / rel, dest)
         except ValueError as e:  # too large to commit: say so, keep any earlier stored point
             done["skipped"].append(f"{rel} at {progress(state)}: {e}")
             continue
-        done["saved"].append(f"{rel} at {progress(state)}")
+        size = sum(f.stat().st_size for f in dest.rglob("*") if f.is_file())
+        done["saved"].append(f"{rel} at {progress(state)} ({size / 2**20:.1f} MiB)")
     for state_file in sorted(store.glob("**/state.json")):
         rel = state_file.parent.relative_to(store)
         local = _state(run_dir / rel)

@@ -327,7 +327,8 @@ def test_stop_at_ends_an_invocation_resumably_even_across_a_fresh_clone(tmp_path
 
     # the run carried to a fresh clone: saved as its half-width copy, runs/ deleted, restored
     rel = out.relative_to(runs)
-    assert run_archive.save(runs, store)["saved"] == [f"{rel} at 1"]
+    saved = run_archive.save(runs, store)["saved"]
+    assert len(saved) == 1 and saved[0].startswith(f"{rel} at 1 (")
     assert (store / rel / "checkpoints" / "latest.carry.pt").stat().st_size <= run_archive.MAX_FILE_BYTES
     assert run_archive.MAX_FILE_BYTES < (out / "checkpoints" / "latest.pt").stat().st_size
     assert not (store / rel / "checkpoints" / "latest.pt").exists()

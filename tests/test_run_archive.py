@@ -33,7 +33,10 @@ def test_save_then_restore_resumes_an_unfinished_run_in_a_fresh_run_dir(tmp_path
     (big / "checkpoints" / "latest.npz").write_bytes(b"0" * (archive.MAX_FILE_BYTES + 1))
 
     done = archive.save(runs, store)
-    assert done["saved"] == [f"{rel} at 240"]
+    assert len(done["saved"]) == 1 and done["saved"][0].startswith(f"{rel} at 240 (") and done["saved"][0].endswith(" MiB)")
+    stored_tb = next((store / rel / "tb").rglob("events.out.tfevents*"))
+    stored_tb.write_bytes(b"as committed")  # a second save at the same progress leaves the committed copy alone
+    assert archive.save(runs, store)["unchanged"] == [f"{rel} at 240"] and stored_tb.read_bytes() == b"as committed"
     assert len(done["skipped"]) == 1 and "reinforce_frozen/case/seed0 at 3" in done["skipped"][0] and "MiB" in done["skipped"][0]
     assert not (store / "reinforce_frozen").exists() or not list((store / "reinforce_frozen").rglob("latest.*"))
     shutil.rmtree(runs / "reinforce_frozen")
