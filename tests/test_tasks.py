@@ -233,6 +233,42 @@ def test_door_latch_holds_with_handle_at_rest():
     env.close()
 
 
+def test_a_hard_pull_does_not_slip_the_latch():
+    """A pull strong enough to move the door past ``LATCH_ENGAGE`` within one physics step (a
+    grasping arm can) must not free a door whose handle was never turned: the latch is a state
+    (engaged while the door is shut with the handle below release), not a test of the door's angle."""
+    env, u, _ = _door_with_opening_torque()
+    hinge, _ = u.door.active_joints
+    hinge.set_drive_properties(stiffness=1e5, damping=10.0)  # ~1e5 N·m toward 1 rad: far more than a step can hold back
+    for _ in range(10):
+        _, _, _, _, info = env.step(torch.zeros(7))
+    assert u.handle_angle().item() < 0.2
+    assert u.door_angle().item() == pytest.approx(0.0, abs=1e-6)
+    assert not info["success"].item()
+    env.close()
+
+
+def test_a_door_shut_again_with_the_handle_at_rest_is_latched_again():
+    env, u, spindle = _door_with_opening_torque()
+    hinge, _ = u.door.active_joints
+    spindle.set_drive_properties(stiffness=50.0, damping=1.0)
+    spindle.set_drive_target(torch.tensor([LATCH_RELEASE + 0.15]))
+    for _ in range(15):
+        env.step(torch.zeros(7))
+    assert u.door_angle().item() > 0.03  # turned and open
+    spindle.set_drive_target(torch.tensor([0.0]))  # the handle back at rest, the door pushed shut
+    hinge.set_drive_target(torch.tensor([-0.5]))
+    for _ in range(40):
+        env.step(torch.zeros(7))
+    assert u.handle_angle().item() < 0.2 and u.door_angle().item() == pytest.approx(0.0, abs=1e-6)
+    hinge.set_drive_properties(stiffness=1e5, damping=10.0)  # now a hard pull: the bolt caught
+    hinge.set_drive_target(torch.tensor([1.0]))
+    for _ in range(10):
+        env.step(torch.zeros(7))
+    assert u.door_angle().item() == pytest.approx(0.0, abs=1e-6)
+    env.close()
+
+
 def test_door_opens_with_handle_past_70_degrees_and_stays_unlatched():
     env, u, spindle = _door_with_opening_torque()
     spindle.set_drive_properties(stiffness=50.0, damping=1.0)

@@ -6,10 +6,13 @@ the door, panel width; per episode, below): the door's distance, lateral offset 
 **Mechanism**: the panel turns on a vertical hinge (friction and damping set after build) and
 opens toward the robot, so it must be pulled (the handle grasped or hooked). The lever turns on
 a spindle along the door normal, positive when its tip goes down, with a return spring. A latch
-holds the door shut until the handle passes ``LATCH_RELEASE`` (70°): while the handle is below
-it and the door is within ``LATCH_ENGAGE`` of shut, the door's joint position and velocity are
-reset to zero after every physics step (batched ``set_qpos``/``set_qvel``, so it holds on the
-GPU backend too, unlike joint-limit changes).
+holds the door shut until the handle passes ``LATCH_RELEASE`` (70°). It is a state per scene:
+engaged at reset; freed while the handle is past release; once free it stays free while the door
+is open by ``LATCH_ENGAGE`` or more, and engages again when the door comes back within it with
+the handle below release (the bolt catches). While it is engaged the door's joint position and
+velocity are reset to zero after every physics step, however far that step moved the door (a
+grasping arm can pull it past ``LATCH_ENGAGE`` within one step), with batched
+``set_qpos``/``set_qvel``, so it holds on the GPU backend too, unlike joint-limit changes.
 
 **Success**: door angle φ > 0.436 rad (25°).
 
@@ -117,6 +120,8 @@ class DoorOpenEnv(TACBaseEnv):
         self._lever_mid_y = torch.tensor(
             [-s.panel_width - HINGE_GAP + s.handle_edge_offset + s.handle_length / 2 for s in self.episode_specs], device=self.device
         )
+        #: per scene: the latch's bolt is withdrawn (see the module docstring); engaged at build and reset
+        self._latch_free = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         return {name: self.door.links_map[name] for name in ("frame", "door", "handle")}
 
     def _initialize_object(self, env_idx, options):
@@ -128,6 +133,7 @@ class DoorOpenEnv(TACBaseEnv):
         self.door.set_pose(pose_from_xyz_yaw(xyz, yaw))
         self.door.set_qpos(torch.zeros(b, 2))
         self.door.set_qvel(torch.zeros(b, 2))
+        self._latch_free[env_idx] = False  # shut, handle at rest: the bolt is in
 
     # ------------------------------------------------------------------ latch
     def _after_simulation_step(self):
@@ -142,19 +148,21 @@ class DoorOpenEnv(TACBaseEnv):
             self.scene.px.gpu_apply_articulation_qvel()
 
     def _hold_latch_cpu(self):
-        """The latch on the CPU sim (one scene): the same test on SAPIEN's own arrays. It runs
+        """The latch on the CPU sim (one scene): the same rule on SAPIEN's own arrays. It runs
         every physics substep, and there the batched tensor view costs more than the physics."""
         art = self.door._objs[0]
         qpos, qvel = art.qpos, art.qvel  # float32 arrays; the float32 constants compare as the tensors do
-        if qpos[1] < _LATCH_RELEASE_F32 and qpos[0] < _LATCH_ENGAGE_F32 and (qpos[0] != 0 or qvel[0] != 0):
+        free = bool(qpos[1] >= _LATCH_RELEASE_F32 or (self._latch_free[0] and qpos[0] >= _LATCH_ENGAGE_F32))
+        self._latch_free[0] = free
+        if not free and (qpos[0] != 0 or qvel[0] != 0):
             qpos[0], qvel[0] = 0.0, 0.0
             art.qpos, art.qvel = qpos, qvel
 
     def _hold_latch_batched(self) -> bool:
         """The latch on every scene at once; True if it held a door (set its joint state)."""
         qpos, qvel = self.door.get_qpos(), self.door.get_qvel()
-        latched = (qpos[:, 1] < LATCH_RELEASE) & (qpos[:, 0] < LATCH_ENGAGE)
-        hold = latched & ((qpos[:, 0] != 0) | (qvel[:, 0] != 0))
+        self._latch_free = (qpos[:, 1] >= LATCH_RELEASE) | (self._latch_free & (qpos[:, 0] >= LATCH_ENGAGE))
+        hold = ~self._latch_free & ((qpos[:, 0] != 0) | (qvel[:, 0] != 0))
         if not hold.any():
             return False
         qpos, qvel = qpos.clone(), qvel.clone()
