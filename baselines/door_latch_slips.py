@@ -14,7 +14,6 @@ The checkpoint's run metadata names its method (``evaluate.py``'s rules).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -25,6 +24,7 @@ import tyro
 from tac_maniskill.envs import door_open
 from tac_maniskill.rl.checkpoints import checkpoint_metadata
 from tac_maniskill.rl.evaluation import evaluate_policy
+from tac_maniskill.rl.runs import write_json
 
 
 @dataclass
@@ -85,7 +85,7 @@ def main(args: Args) -> dict:
     print(f"{args.checkpoint}: success {out['success_rate']:.3f}, {out['episodes_with_slips']} of {len(rows)} episodes with a slip")
     if args.out is not None:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(out, indent=1) + "\n")
+        write_json(args.out, out)
     return out
 
 
