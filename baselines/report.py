@@ -319,7 +319,8 @@ def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> 
               "|---|---|---|---|---|---|---|---|"]
     lines = ["PPO from scratch (rows named by a method: train_ppo's defaults, the paper's update; the others are named by their "
              "train_ppo --exp-name, their settings in summary.json; `<method>_minibatch4` / `_minibatch6`: the earlier per-process "
-             "update of 120 / 240 samples in minibatches of 4 / 6):", ""] + header
+             "update of 120 / 240 samples in minibatches of 4 / 6; `<method>_slipping_latch`: the door's earlier latch, which a hard "
+             "pull slipped, docs/experiments.md):", ""] + header
     from_clone: list[str] = []
     for env_id in ENV_IDS:
         learned = _learned(summary.get(env_id, {}))
@@ -393,6 +394,9 @@ def headline_table(summary: dict, threshold: float = 0.8) -> str:
             rnd = rows.get(f"random_{method}")
             paper = PAPER[env_id].get(method)
             scratch, eff = (cell(s), _steps((s.get("sampled") or {}).get(key))) if s else ("no finished run", "–")
+            slipped = learned.get(f"{method}_slipping_latch")
+            if not s and slipped:  # the door's runs under its earlier latch, until the current latch has one
+                scratch += f" (earlier latch: {cell(slipped)})"
             cells = [env_id, method, scratch, eff, f"{rnd['mean']:.3f}" if rnd else "–", cell(old), cell(clone),
                      f"{paper[0]} ({paper[1]})" if paper else "–"]
             lines.append("| " + " | ".join(cells) + " |")

@@ -81,6 +81,19 @@ def test_headline_table_puts_each_method_beside_its_floor_and_earlier_runs(tmp_p
     assert len(text.strip().splitlines()) == 2 + 12  # header, rule, 3 tasks x 4 methods
 
 
+def test_headline_shows_a_door_row_of_the_earlier_latch_until_the_current_latch_has_one(tmp_path):
+    runs = tmp_path / "runs"
+    _finished_runs(runs, {"tac_manual_slipping_latch": (1.0, {"method": "tac_manual"})}, env_id="TAC-DoorOpen-v1")
+    report.main(report.Args(run_dir=[runs], out=tmp_path / "out", sampled_dir=None, clone_dir=None, random_dir=None, keep_committed=False))
+    text = (tmp_path / "out" / "headline.md").read_text()
+    assert "| TAC-DoorOpen-v1 | tac_manual | no finished run (earlier latch: 1.000 / 1.000 (1)) | – |" in text
+    _finished_runs(runs, {"tac_manual": 0.8}, env_id="TAC-DoorOpen-v1")
+    report.main(report.Args(run_dir=[runs], out=tmp_path / "out", sampled_dir=None, clone_dir=None, random_dir=None, keep_committed=False))
+    text = (tmp_path / "out" / "headline.md").read_text()
+    assert "| TAC-DoorOpen-v1 | tac_manual | 0.800 / 0.800 (1) | 50k |" in text and "earlier latch" not in text
+    assert "| TAC-DoorOpen-v1 | tac_manual_slipping_latch | 1.000 (0.000) | 1 |" in (tmp_path / "out" / "table.md").read_text()
+
+
 def test_default_evaluation_interval():
     import train_ppo
 
