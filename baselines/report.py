@@ -109,7 +109,8 @@ def _finished_runs(run_dir: Path) -> dict:
         if "method" not in config:
             print(f"skipped {folder}: its config names no method")
             continue
-        found[config["env_id"], config["exp_name"], folder.name] = (config, json.loads(path.read_text()), str(folder))
+        evals = with_training_returns(json.loads(path.read_text()), folder / "tb")
+        found[config["env_id"], config["exp_name"], folder.name] = (config, evals, str(folder))
     return found
 
 
@@ -135,29 +136,54 @@ def unfinished_runs(run_dirs: list[Path]) -> list[dict]:
     return rows
 
 
+def tb_scalars(tb_dir: Path, keep) -> dict[str, list[tuple[int, float]]]:
+    """``{tag: [(step, value), ...]}`` (by step) of the scalar tags of a run's TensorBoard log
+    for which ``keep(tag)`` holds; a resumed run appends new event files, and where two files
+    log one tag at one step the later file wins. Empty without a log."""
+    files = sorted(Path(tb_dir).glob("**/events.out.tfevents*"))
+    if not files:
+        return {}
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    found: dict[str, dict[int, float]] = {}
+    for f in files:
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags()["scalars"]:
+            if keep(tag):
+                found.setdefault(tag, {}).update((e.step, e.value) for e in acc.Scalars(tag))
+    return {tag: sorted(points.items()) for tag, points in found.items()}
+
+
 def latest_training_episodes(tb_dir: Path) -> dict | None:
     """What a run's training episodes did at its latest logged update, from its TensorBoard log:
     ``{"env_steps", "success", "best": {measure: value}}`` (``rollout/success`` and
     ``rollout/best_<measure>``, :mod:`tac_maniskill.rl.episode_measures`); None without a log."""
-    files = sorted(Path(tb_dir).glob("**/events.out.tfevents*"))
-    if not files:
+    scalars = tb_scalars(tb_dir, lambda tag: tag == "rollout/success" or tag.startswith("rollout/best_"))
+    if "rollout/success" not in scalars:
         return None
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    step, success = scalars["rollout/success"][-1]
+    best = {t.removeprefix("rollout/best_"): pts[-1][1] for t, pts in sorted(scalars.items())
+            if t.startswith("rollout/best_") and pts[-1][0] == step}
+    return {"env_steps": step, "success": success, "best": best}
 
-    latest: dict[str, tuple[int, float]] = {}
-    for f in files:  # a resumed run appends new event files: the latest step of each tag wins
-        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
-        acc.Reload()
-        for tag in acc.Tags()["scalars"]:
-            if tag == "rollout/success" or tag.startswith("rollout/best_"):
-                last = acc.Scalars(tag)[-1]
-                if tag not in latest or last.step >= latest[tag][0]:
-                    latest[tag] = (last.step, last.value)
-    if "rollout/success" not in latest:
-        return None
-    step = latest["rollout/success"][0]
-    best = {t.removeprefix("rollout/best_"): v for t, (st, v) in sorted(latest.items()) if t.startswith("rollout/best_") and st == step}
-    return {"env_steps": step, "success": latest["rollout/success"][1], "best": best}
+
+def with_training_returns(evals: list[dict], tb_dir: Path) -> list[dict]:
+    """``evals`` with ``train_return`` filled in where an evaluation lacks it (runs trained
+    before train_ppo recorded it): SB3's ``rollout/ep_rew_mean`` (the mean undiscounted return
+    of the last 100 training episodes, what train_ppo records) at the last update logged at or
+    before the evaluation's step, from the run's TensorBoard log."""
+    if all("train_return" in e for e in evals):
+        return evals
+    points = tb_scalars(tb_dir, lambda tag: tag == "rollout/ep_rew_mean").get("rollout/ep_rew_mean", [])
+    steps = [s for s, _ in points]
+    out = []
+    for e in evals:
+        k = int(np.searchsorted(steps, e["env_steps"], side="right")) - 1
+        if "train_return" not in e and k >= 0:
+            e = {**e, "train_return": round(float(points[k][1]), 3)}
+        out.append(e)
+    return out
 
 
 def progress_table(rows: list[dict]) -> str:
@@ -262,8 +288,11 @@ def summarise(runs: dict, threshold: float = 0.8) -> dict:
     """Final success per env id and group: ``mean``/``std``/``seeds`` with the policy's most
     likely actions and, over the runs whose last evaluation has it, ``sampled`` (mean, std,
     seeds) with actions sampled from the policy; ``steps_to_<threshold>`` (greedy, and in
-    ``sampled``): when the mean curve first reaches ``threshold``, None if never; the group's
-    ``method`` and the ``settings`` in which it differs from train_ppo's defaults."""
+    ``sampled``): when the mean curve first reaches ``threshold``, None if never;
+    ``train_return`` (over the seeds that recorded it): the training episodes' mean return
+    (train_ppo's ``train_return``, the last 100 episodes) at half the budget (``half``) and at
+    the end (``end``), the mean over seeds; the group's ``method`` and the ``settings`` in which
+    it differs from train_ppo's defaults."""
     out: dict = {}
     key = f"steps_to_{threshold:g}"
     for env_id, groups in runs.items():
@@ -277,6 +306,11 @@ def summarise(runs: dict, threshold: float = 0.8) -> dict:
                 "env_steps": int(min(s[-1]["env_steps"] for s in seeds)),
                 key: steps_to(seeds, threshold),
             }
+            steps, returns, _ = mean_curve(seeds, "train_return")
+            if len(steps):  # the training curve: is a run that missed the threshold still rising?
+                entry["train_return"] = {"half": round(float(np.interp(entry["env_steps"] / 2, steps, returns)), 2),
+                                         "end": round(float(returns[-1]), 2),
+                                         "seeds": sum(any("train_return" in e for e in s) for s in seeds)}
             sampled = [s[-1]["success_rate_sampled"] for s in seeds if "success_rate_sampled" in s[-1]]
             if sampled:
                 entry["sampled"] = {"mean": round(float(np.mean(sampled)), 4), "std": round(float(np.std(sampled)), 4), "seeds": len(sampled),
@@ -315,8 +349,8 @@ def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> 
     random = random or {}
     key = f"steps_to_{threshold:g}"
     header = [f"| task | method | ours: success mean (std) | seeds | sampled actions: mean (std), seeds | steps to {threshold:g} (greedy / sampled) "
-              f"| env steps | paper |",
-              "|---|---|---|---|---|---|---|---|"]
+              f"| training return, ½ budget → end | env steps | paper |",
+              "|---|---|---|---|---|---|---|---|---|"]
     lines = ["PPO from scratch (rows named by a method: train_ppo's defaults, the paper's update; the others are named by their "
              "train_ppo --exp-name, their settings in summary.json; `<method>_minibatch4` / `_minibatch6`: the earlier per-process "
              "update of 120 / 240 samples in minibatches of 4 / 6; `<method>_slipping_latch`: the door's earlier latch, which a hard "
@@ -334,7 +368,7 @@ def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> 
                 s = None
             lines.append(_row(env_id, name, s, random, key))
         for method, r in sorted(random.get(env_id, {}).items(), key=lambda kv: METHODS.index(kv[0])):
-            lines.append(f"| {env_id} | random_{method} | {r['mean']:.3f} | – | ({r['episodes']} episodes) | – | 0 | – |")
+            lines.append(f"| {env_id} | random_{method} | {r['mean']:.3f} | – | ({r['episodes']} episodes) | – | – | 0 | – |")
     if from_clone:
         lines += ["", "PPO started from a behaviour clone of the privileged scripted plan (`train_ppo --init-from`; `_demos`: its "
                       "demonstrations kept in every update), per-process update; steps are PPO steps after the clone:", ""] + header + from_clone
@@ -352,7 +386,10 @@ def _row(env_id: str, name: str, s: dict | None, random: dict, key: str) -> str:
     if s and floor is not None and s["mean"] <= floor["mean"] and (sm is None or sm["mean"] <= floor["mean"]):
         ours += " (not above random)"
     eff = f"{_steps(s[key])} / {_steps(sm[key]) if sm else '–'}" if s and key in s else "–"
-    return f"| {env_id} | {name} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {s['env_steps'] if s else '–'} | {paper_s} |"
+    tr = s.get("train_return") if s else None
+    trend = f"{tr['half']:.1f} → {tr['end']:.1f}" + (f" ({tr['seeds']} of {s['seeds']} seeds)" if tr["seeds"] < s["seeds"] else "") if tr else "–"
+    return (f"| {env_id} | {name} | {ours} | {s['seeds'] if s else 0} | {sampled} | {eff} | {trend} | {s['env_steps'] if s else '–'} "
+            f"| {paper_s} |")
 
 
 def is_per_process_update(s: dict) -> bool:
@@ -446,7 +483,9 @@ def clone_table(clones: dict) -> str:
 
 def plot_curves(runs: dict, out: Path, random: dict | None = None) -> list[Path]:
     """``curves_<env id>.png``: held-out success vs policy steps, mean ± std over seeds per
-    group, and each action space's random-policy success as a dashed flat line."""
+    group, and each action space's random-policy success as a dashed flat line; below it, where
+    the runs recorded it, the training episodes' mean return (``train_return``) of each group,
+    which shows whether a curve that stays low is still rising."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -455,18 +494,31 @@ def plot_curves(runs: dict, out: Path, random: dict | None = None) -> list[Path]
     random = random or {}
     paths = []
     for env_id, groups in runs.items():
-        fig, ax = plt.subplots(figsize=(8, 3.5))
+        returns = {name: mean_curve(group.seeds, "train_return") for name, group in sorted(groups.items())}
+        returns = {name: c for name, c in returns.items() if len(c[0])}
+        if returns:
+            fig, (ax, ax_ret) = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True, height_ratios=(3, 2))
+        else:
+            fig, ax = plt.subplots(figsize=(8, 3.5))
+        palette = plt.get_cmap("tab10" if len(groups) <= 10 else "tab20").colors  # one colour per group
+        colours = {name: palette[k % len(palette)] for k, name in enumerate(sorted(groups))}
         for name, group in sorted(groups.items()):
             steps, mean, std = mean_curve(group.seeds)
-            ax.plot(steps, mean, label=f"{name} ({len(group.seeds)} seeds)")
-            ax.fill_between(steps, mean - std, mean + std, alpha=0.2)
-        for k, (method, r) in enumerate(sorted(random.get(env_id, {}).items())):
-            ax.axhline(r["mean"], ls="--", lw=1, color=f"C{k % 10}", alpha=0.7, label=f"random {method}")
-        ax.set_xlabel("policy steps")
+            ax.plot(steps, mean, color=colours[name], label=f"{name} ({len(group.seeds)} seeds)")
+            ax.fill_between(steps, mean - std, mean + std, color=colours[name], alpha=0.2)
+        for method, r in sorted(random.get(env_id, {}).items()):
+            ax.axhline(r["mean"], ls="--", lw=1, color=colours.get(method, "grey"), alpha=0.7, label=f"random {method}")
         ax.set_ylabel("success on held-out variations")
         ax.set_ylim(-0.02, 1.02)
         ax.set_title(env_id)
         ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))  # beside the axes, off the curves
+        if returns:
+            for name, (steps, mean, std) in returns.items():
+                ax_ret.plot(steps, mean, color=colours[name])
+                ax_ret.fill_between(steps, mean - std, mean + std, color=colours[name], alpha=0.2)
+            ax_ret.set_ylabel("training return\n(last 100 episodes)")
+            ax = ax_ret
+        ax.set_xlabel("policy steps")
         fig.tight_layout()
         path = out / f"curves_{env_id}.png"
         fig.savefig(path, dpi=130, bbox_inches="tight")

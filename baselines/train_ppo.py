@@ -25,7 +25,9 @@ SB3's global gradient clip (``diag/clip_scale`` in TensorBoard; measured in
   by phase, finished flag);
 - ``checkpoints/latest.zip`` every ``--checkpoint-every`` policy steps (``--resume`` continues
   from it, losing at most one interval), ``final.zip`` at the end;
-- ``eval.json``: success on the held-out test variations every ``--eval-every`` policy steps;
+- ``eval.json``: success on the held-out test variations every ``--eval-every`` policy steps,
+  with the training episodes' mean return and success at that point (``train_return``,
+  ``train_success``: the training curve that says whether a run is still learning);
 - TensorBoard logs under ``tb/`` (PPO losses, ``train/approx_kl``, ``train/entropy_loss``,
   ``rollout/success``, ``eval/success_rate`` vs env steps, and ``diag/``: the policy, value and
   entropy gradient norms and the clip's scale, :mod:`tac_maniskill.rl.ppo_diagnostics`).
@@ -366,7 +368,9 @@ def save_checkpoint(model, out: Path, state: dict) -> None:
 
 def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs | None = None) -> dict:
     """Held-out success with the policy's most likely actions (``success_rate``) and, with
-    ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded). With
+    ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded), beside
+    the training episodes' mean return and success (``train_return``, ``train_success``: the
+    last ``train_episodes`` ≤ 100 episodes, SB3's ``ep_info_buffer``; none before the first). With
     ``--handle-families`` each family's held-out doors are run: the rates are the mean over the
     families, ``per_family`` holds each."""
     import torch
@@ -396,6 +400,11 @@ def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs |
                 logger.record(f"eval/{key}/{family}", rate)
     if args.handle_families:
         entry["per_family"] = {f: {key: rates[key][f] for key in rates} for f in families}
+    episodes = list(model.ep_info_buffer or [])  # SB3's last 100 training episodes (Monitor: return r, success)
+    if episodes:
+        entry["train_return"] = round(float(np.mean([e["r"] for e in episodes])), 3)
+        entry["train_success"] = round(float(np.mean([float(e.get("success", False)) for e in episodes])), 3)
+        entry["train_episodes"] = len(episodes)
     entry["eval_s"], entry["eval_cpu_s"] = round(time.perf_counter() - t, 2), round(time.process_time() - c, 2)
     entry["wall_s"] = round(time.time() - state["start_time"], 1)
     state.setdefault("evals", []).append(entry)

@@ -200,3 +200,37 @@ def test_unfinished_runs_are_listed_in_progress_and_kept_out_of_the_results(tmp_
     assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | seed1 | 130k / 500k | 100k: 0.733 / 0.800 | – |" in text
     assert "| TAC-BlockTumble-v1 | tac_manual |" not in text  # finished: in the results, not here
     assert "_discarded" not in text
+
+
+def test_training_returns_come_from_the_runs_tensorboard_log_where_the_record_lacks_them(tmp_path):
+    """Runs trained before train_ppo recorded ``train_return`` get it from their log's
+    ``rollout/ep_rew_mean`` (the last update at or before each evaluation); the table and the
+    summary show it at half the budget and at the end, so a run that stays low can be told
+    still rising from flat."""
+    from torch.utils.tensorboard import SummaryWriter
+
+    runs = tmp_path / "runs"
+    _finished_runs(runs, {"tac_manual": 0.0})
+    d = runs / "TAC-BlockTumble-v1" / "tac_manual" / "seed0"
+    for log, points in (("ppo_0", [(2_400, -50.0), (24_000, -40.0)]), ("ppo_1", [(26_400, -30.0), (48_000, -20.0), (52_800, 5.0)])):
+        with SummaryWriter(str(d / "tb" / log)) as w:  # a resumed run writes a second log
+            for step, value in points:
+                w.add_scalar("rollout/ep_rew_mean", value, step)
+    summary = _report(tmp_path, runs)
+    row = summary["TAC-BlockTumble-v1"]["tac_manual"]
+    # evaluations at 0 (no update logged yet: none) and 50k (the last update at or before it, 48k: -20, not 52.8k's 5);
+    # with one point the curve is flat, so half the budget reads -20 too
+    assert row["train_return"] == {"half": -20.0, "end": -20.0, "seeds": 1}
+    record = json.loads((tmp_path / "out" / "runs" / "TAC-BlockTumble-v1" / "tac_manual" / "seed0.json").read_text())
+    assert "train_return" not in record["evals"][0] and record["evals"][1]["train_return"] == -20.0
+    assert "| -20.0 → -20.0 |" in (tmp_path / "out" / "table.md").read_text()
+    # a run that records it itself keeps its own numbers; a seed without them is counted apart
+    _finished_runs(runs, {"tac_manual": 0.0}, seed=1)
+    (runs / "TAC-BlockTumble-v1" / "tac_manual" / "seed1" / "eval.json").write_text(json.dumps(
+        [{"env_steps": 0, "success_rate": 0.0}, {"env_steps": 25_000, "success_rate": 0.0, "train_return": -40.0},
+         {"env_steps": 50_000, "success_rate": 0.0, "train_return": 10.0}]))
+    _finished_runs(runs, {"tac_manual": 0.0}, seed=2)
+    row = _report(tmp_path, runs)["TAC-BlockTumble-v1"]["tac_manual"]
+    assert row["train_return"] == {"half": -30.0, "end": -5.0, "seeds": 2}  # (-20 + -40) / 2, (-20 + 10) / 2
+    assert "| -30.0 → -5.0 (2 of 3 seeds) |" in (tmp_path / "out" / "table.md").read_text()
+    assert (tmp_path / "out" / "curves_TAC-BlockTumble-v1.png").stat().st_size > 1000
