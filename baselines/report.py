@@ -33,7 +33,7 @@ import numpy as np
 import tyro
 
 import train_ppo
-from tac_maniskill.rl.runs import committed_run_records
+from tac_maniskill.rl.runs import committed_run_records, scalar_at, tensorboard_scalars
 from tac_maniskill.rl.envs import DEFAULT_KEYPOINTS, KEYPOINT_METHODS, METHODS
 from tac_maniskill.tasks import ENV_IDS, REGISTRY
 
@@ -136,30 +136,11 @@ def unfinished_runs(run_dirs: list[Path]) -> list[dict]:
     return rows
 
 
-def tb_scalars(tb_dir: Path, keep) -> dict[str, list[tuple[int, float]]]:
-    """``{tag: [(step, value), ...]}`` (by step) of the scalar tags of a run's TensorBoard log
-    for which ``keep(tag)`` holds; a resumed run appends new event files, and where two files
-    log one tag at one step the later file wins. Empty without a log."""
-    files = sorted(Path(tb_dir).glob("**/events.out.tfevents*"))
-    if not files:
-        return {}
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-    found: dict[str, dict[int, float]] = {}
-    for f in files:
-        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
-        acc.Reload()
-        for tag in acc.Tags()["scalars"]:
-            if keep(tag):
-                found.setdefault(tag, {}).update((e.step, e.value) for e in acc.Scalars(tag))
-    return {tag: sorted(points.items()) for tag, points in found.items()}
-
-
 def latest_training_episodes(tb_dir: Path) -> dict | None:
     """What a run's training episodes did at its latest logged update, from its TensorBoard log:
     ``{"env_steps", "success", "best": {measure: value}}`` (``rollout/success`` and
     ``rollout/best_<measure>``, :mod:`tac_maniskill.rl.episode_measures`); None without a log."""
-    scalars = tb_scalars(tb_dir, lambda tag: tag == "rollout/success" or tag.startswith("rollout/best_"))
+    scalars = tensorboard_scalars(tb_dir, lambda tag: tag == "rollout/success" or tag.startswith("rollout/best_"))
     if "rollout/success" not in scalars:
         return None
     step, success = scalars["rollout/success"][-1]
@@ -175,14 +156,11 @@ def with_training_returns(evals: list[dict], tb_dir: Path) -> list[dict]:
     before the evaluation's step, from the run's TensorBoard log."""
     if all("train_return" in e for e in evals):
         return evals
-    points = tb_scalars(tb_dir, lambda tag: tag == "rollout/ep_rew_mean").get("rollout/ep_rew_mean", [])
-    steps = [s for s, _ in points]
+    points = tensorboard_scalars(tb_dir, lambda tag: tag == "rollout/ep_rew_mean").get("rollout/ep_rew_mean", [])
     out = []
     for e in evals:
-        k = int(np.searchsorted(steps, e["env_steps"], side="right")) - 1
-        if "train_return" not in e and k >= 0:
-            e = {**e, "train_return": round(float(points[k][1]), 3)}
-        out.append(e)
+        value = scalar_at(points, e["env_steps"])
+        out.append(e if "train_return" in e or value is None else {**e, "train_return": round(value, 3)})
     return out
 
 

@@ -26,8 +26,9 @@ SB3's global gradient clip (``diag/clip_scale`` in TensorBoard; measured in
 - ``checkpoints/latest.zip`` every ``--checkpoint-every`` policy steps (``--resume`` continues
   from it, losing at most one interval), ``final.zip`` at the end;
 - ``eval.json``: success on the held-out test variations every ``--eval-every`` policy steps,
-  with the training episodes' mean return and success at that point (``train_return``,
-  ``train_success``: the training curve that says whether a run is still learning);
+  with the last 100 training episodes' mean return, success and best progress measures at that
+  point (``train_return``, ``train_success``, ``train_best``: the training curve that says
+  whether a run is still learning);
 - TensorBoard logs under ``tb/`` (PPO losses, ``train/approx_kl``, ``train/entropy_loss``,
   ``rollout/success``, ``eval/success_rate`` vs env steps, and ``diag/``: the policy, value and
   entropy gradient norms and the clip's scale, :mod:`tac_maniskill.rl.ppo_diagnostics`).
@@ -53,7 +54,7 @@ from tac_maniskill.rl.envs import (HOLD_STEPS, METHODS, check_env_id, check_hand
                                   check_variation_indices, env_factory)
 from tac_maniskill.rl.evaluation import EvalEnvs, evaluate_policy
 from tac_maniskill.rl.checkpoints import load_policy_weights
-from tac_maniskill.rl.episode_measures import EpisodeBest
+from tac_maniskill.rl.episode_measures import EpisodeBest, RecentEpisodes
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
 from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
 from tac_maniskill.rl.ppo_diagnostics import UpdateDiagnostics
@@ -261,7 +262,7 @@ def _validate(args: Args) -> int:
     return total
 
 
-def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
+def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs, recent: RecentEpisodes):
     from stable_baselines3.common.callbacks import BaseCallback
 
     every = eval_every(args, total)
@@ -283,7 +284,7 @@ def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
             self.timing = state.setdefault("timing", {"rollout_s": 0.0, "update_s": 0.0, "eval_s": 0.0, "checkpoint_s": 0.0})
             self.mark, self.mark_cpu = time.perf_counter(), time.process_time()
             if args.init_from is not None and not state["evals"]:  # the starting point of the curve
-                self._timed("eval_s", run_eval, self.model, args, out, state, self.logger, eval_envs)
+                self._timed("eval_s", run_eval, self.model, args, out, state, self.logger, eval_envs, recent)
 
         # wall time and this process's CPU time by phase (``<phase>_s`` / ``<phase>_cpu_s``): the
         # CPU time does not count what other processes on the cores took
@@ -331,7 +332,9 @@ def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
                 ep = info.get("episode")
                 if ep is not None:
                     self.logger.record_mean("rollout/success", float(info.get("success", False)))
+                    recent.add_episode(ep["r"], info.get("success", False))
             for ended in self.best.update(infos, self.locals.get("dones", [False] * len(infos))):
+                recent.add_best(ended)
                 for key, value in ended.items():
                     self.logger.record_mean(f"rollout/{key}", value)
             if self.num_timesteps >= self.next_ckpt:
@@ -339,7 +342,7 @@ def _callbacks(args, out: Path, state: dict, total: int, eval_envs: EvalEnvs):
                 self._timed("checkpoint_s", save_checkpoint, self.model, out, state)
             if self.num_timesteps >= self.next_eval:
                 self.next_eval += every
-                self._timed("eval_s", run_eval, self.model, args, out, state, self.logger, eval_envs)
+                self._timed("eval_s", run_eval, self.model, args, out, state, self.logger, eval_envs, recent)
             return True
 
         def _on_training_end(self):
@@ -366,11 +369,13 @@ def save_checkpoint(model, out: Path, state: dict) -> None:
     write_json(out / "state.json", state)
 
 
-def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs | None = None) -> dict:
+def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs | None = None,
+             recent: RecentEpisodes | None = None) -> dict:
     """Held-out success with the policy's most likely actions (``success_rate``) and, with
     ``--eval-sampled``, with actions sampled from it (``success_rate_sampled``; seeded), beside
-    the training episodes' mean return and success (``train_return``, ``train_success``: the
-    last ``train_episodes`` ≤ 100 episodes, SB3's ``ep_info_buffer``; none before the first). With
+    ``recent``'s training episodes (:meth:`RecentEpisodes.summary`: ``train_return``,
+    ``train_success``, ``train_best``, over the last ``train_episodes`` ≤ 100; none before the
+    first episode, or after a resume until one ends). With
     ``--handle-families`` each family's held-out doors are run: the rates are the mean over the
     families, ``per_family`` holds each."""
     import torch
@@ -400,11 +405,7 @@ def run_eval(model, args: Args, out: Path, state: dict, logger, envs: EvalEnvs |
                 logger.record(f"eval/{key}/{family}", rate)
     if args.handle_families:
         entry["per_family"] = {f: {key: rates[key][f] for key in rates} for f in families}
-    episodes = list(model.ep_info_buffer or [])  # SB3's last 100 training episodes (Monitor: return r, success)
-    if episodes:
-        entry["train_return"] = round(float(np.mean([e["r"] for e in episodes])), 3)
-        entry["train_success"] = round(float(np.mean([float(e.get("success", False)) for e in episodes])), 3)
-        entry["train_episodes"] = len(episodes)
+    entry.update(recent.summary() if recent is not None else {})
     entry["eval_s"], entry["eval_cpu_s"] = round(time.perf_counter() - t, 2), round(time.process_time() - c, 2)
     entry["wall_s"] = round(time.time() - state["start_time"], 1)
     state.setdefault("evals", []).append(entry)
@@ -530,14 +531,14 @@ def _train(args: Args) -> Path:
     if demos is not None:
         model.attach_demonstrations(*demos, args.demo_coef, args.demo_decay)
     state.setdefault("start_time", time.time())
-    eval_envs = EvalEnvs()
+    eval_envs, recent = EvalEnvs(), RecentEpisodes()
     remaining = total - model.num_timesteps
     if remaining > 0:
-        model.learn(remaining, callback=_callbacks(args, out, state, total, eval_envs), reset_num_timesteps=False, tb_log_name="ppo")
+        model.learn(remaining, callback=_callbacks(args, out, state, total, eval_envs, recent), reset_num_timesteps=False, tb_log_name="ppo")
     save_checkpoint(model, out, state)
     model.save(out / "final.zip")
     if not state["evals"] or state["evals"][-1]["env_steps"] != model.num_timesteps:
-        run_eval(model, args, out, state, model.logger, eval_envs)
+        run_eval(model, args, out, state, model.logger, eval_envs, recent)
         timing, entry = state.setdefault("timing", {}), state["evals"][-1]
         for key in ("eval_s", "eval_cpu_s"):
             timing[key] = timing.get(key, 0.0) + entry[key]

@@ -9,7 +9,7 @@ import pytest
 import torch
 
 import tac_maniskill  # noqa: F401
-from tac_maniskill.rl.episode_measures import EpisodeBest
+from tac_maniskill.rl.episode_measures import EpisodeBest, RecentEpisodes
 from tac_maniskill.tasks import REGISTRY
 
 
@@ -96,3 +96,17 @@ def test_a_failed_evaluation_episode_at_a_fixed_point_says_where_it_began():
     tail = traces[2]["steps"][stuck["still_from"]:]
     assert tail[0]["step"] == stuck["still_from"] and {tuple(s["controllers"]) for s in tail} == {("force(x_obj)@kp0", "none")}
     assert max(s["tumble_angle"] for s in tail) - min(s["tumble_angle"] for s in tail) < 1e-3
+
+
+def test_recent_episodes_keep_the_last_hundred_and_average_them():
+    recent = RecentEpisodes(maxlen=3)
+    assert recent.summary() == {}
+    for ret, success, dist in ((-50.0, False, 0.2), (10.0, True, 0.05), (20.0, True, 0.03), (30.0, False, 0.01)):
+        recent.add_episode(ret, success)
+        recent.add_best({"best_tcp_to_handle": dist})
+    recent.add_best({"best_tcp_to_handle": 0.01, "best_door_angle": 0.3})  # a measure only the latest episodes have
+    summary = recent.summary()  # the first episode has left the window
+    assert summary["train_episodes"] == 3 and summary["train_return"] == 20.0 and summary["train_success"] == round(2 / 3, 3)
+    assert summary["train_best"] == {"best_tcp_to_handle": round((0.03 + 0.01 + 0.01) / 3, 4), "best_door_angle": 0.3}
+    with pytest.raises(ValueError, match="maxlen=0"):
+        RecentEpisodes(maxlen=0)

@@ -141,8 +141,9 @@ def test_finished_run_is_not_overwritten_and_evaluates(tmp_path, monkeypatch):
     assert closest and all(0.0 <= d < 1.0 for d in closest) and pressed and all(p >= 0.0 for p in pressed)
     last = json.loads((out / "eval.json").read_text())[-1]
     assert last["env_steps"] == 480 and 0.0 <= last["success_rate_sampled"] <= 1.0  # --eval-sampled is on by default
-    # the training curve beside it: the 120-step episodes that ended before the evaluation's step
-    assert last["train_episodes"] in (3, 4) and 0.0 <= last["train_success"] <= 1.0 and np.isfinite(last["train_return"])
+    # the training curve beside it: the training episodes that ended up to the evaluation (4 of at most 120 steps, or more)
+    assert last["train_episodes"] >= 4 and 0.0 <= last["train_success"] <= 1.0 and np.isfinite(last["train_return"])
+    assert set(last["train_best"]) == {"best_tcp_to_button", "best_press_fraction"} and 0.0 <= last["train_best"]["best_tcp_to_button"] < 1.0
     with pytest.raises(FileExistsError, match="finished run"):
         train_ppo.main(small_args(tmp_path))
     # --resume on a finished run is a no-op; --force starts over

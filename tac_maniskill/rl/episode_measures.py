@@ -5,16 +5,19 @@ from its first to its last state: a policy that brings the hand to the door hand
 drifts away returns what one that never moved does. The best distance and angle an episode
 reached show that progress. :class:`EpisodeBest` keeps them from the per-step ``infos`` of an
 SB3 vector env (``tac_maniskill.tasks.Task.progress_measures`` names the measures and whether
-lower or higher is better) and hands each finished episode's values back.
+lower or higher is better) and hands each finished episode's values back;
+:class:`RecentEpisodes` keeps the last 100 finished training episodes' return, success and best
+values, which ``train_ppo`` records beside each held-out evaluation (the training curve).
 """
 
 from __future__ import annotations
 
+from collections import deque
 from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["EpisodeBest", "STILL_MIN_STEPS", "STILL_TOL", "still_from"]
+__all__ = ["EpisodeBest", "RecentEpisodes", "STILL_MIN_STEPS", "STILL_TOL", "still_from"]
 
 
 class EpisodeBest:
@@ -50,6 +53,38 @@ class EpisodeBest:
                     ended.append({f"best_{k}": v for k, v in best.items()})
                 self._best[i] = {}
         return ended
+
+
+class RecentEpisodes:
+    """The last ``maxlen`` finished training episodes (SB3's window for ``rollout/ep_rew_mean``):
+    each one's undiscounted return and success (``add_episode``) and its best progress measures
+    (``add_best``, :class:`EpisodeBest`'s dicts)."""
+
+    def __init__(self, maxlen: int = 100):
+        if maxlen < 1:
+            raise ValueError(f"maxlen={maxlen}: must be >= 1")
+        self.episodes: deque = deque(maxlen=maxlen)
+        self.bests: deque = deque(maxlen=maxlen)
+
+    def add_episode(self, ret: float, success: bool) -> None:
+        self.episodes.append((float(ret), bool(success)))
+
+    def add_best(self, best: Mapping[str, float]) -> None:
+        self.bests.append(dict(best))
+
+    def summary(self) -> dict:
+        """``{"train_episodes", "train_return", "train_success", "train_best": {best_<name>: mean}}``
+        over the kept episodes: their mean return (the reward's units), success fraction and
+        mean best value of each measure (metres, radians); ``{}`` before the first episode."""
+        if not self.episodes:
+            return {}
+        returns, successes = zip(*self.episodes)
+        out = {"train_episodes": len(self.episodes), "train_return": round(float(np.mean(returns)), 3),
+               "train_success": round(float(np.mean(successes)), 3)}
+        names = sorted({k for b in self.bests for k in b})
+        if names:
+            out["train_best"] = {k: round(float(np.mean([b[k] for b in self.bests if k in b])), 4) for k in names}
+        return out
 
 
 #: per-step change below which a progress measure counts as still (metres or radians)

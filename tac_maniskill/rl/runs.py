@@ -1,6 +1,6 @@
 """A training run's folder, ``<run dir>/<env id>/<exp name>/seed<k>``: its name checked, made
 ready (refused, resumed or started over), and its JSON files, written atomically and read with
-errors that name the file and what to do."""
+errors that name the file and what to do; and the scalars of its TensorBoard log."""
 
 from __future__ import annotations
 
@@ -109,3 +109,33 @@ def write_json(path, data) -> None:
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(data, indent=2) + "\n")
     tmp.replace(path)
+
+
+def tensorboard_scalars(tb_dir, keep) -> dict:
+    """``{tag: [(step, value), ...]}`` (by step) of the scalar tags of a run's TensorBoard log
+    (``<run>/tb``) for which ``keep(tag)`` holds. A resumed run appends new event files; where two
+    of them log one tag at one step, the later file wins. ``{}`` without a log."""
+    from pathlib import Path
+
+    files = sorted(Path(tb_dir).glob("**/events.out.tfevents*"))
+    if not files:
+        return {}
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    found: dict = {}
+    for f in files:
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0})
+        acc.Reload()
+        for tag in acc.Tags()["scalars"]:
+            if keep(tag):
+                found.setdefault(tag, {}).update((e.step, e.value) for e in acc.Scalars(tag))
+    return {tag: sorted(points.items()) for tag, points in found.items()}
+
+
+def scalar_at(points, step: int):
+    """The value of the last of ``points`` (``(step, value)`` pairs by step, as
+    :func:`tensorboard_scalars` gives them) logged at or before ``step``; None before the first."""
+    import bisect
+
+    k = bisect.bisect_right([s for s, _ in points], step) - 1
+    return float(points[k][1]) if k >= 0 else None
