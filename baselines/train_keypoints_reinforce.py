@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,7 +62,7 @@ from tac_maniskill.reinforce.reinforce import (
 from tac_maniskill.reinforce.rollouts import EpisodeSpec, RolloutPool, StallStop, policy_episode, set_flat_grad
 from tac_maniskill.rl.checkpoints import checkpoint_metadata
 from tac_maniskill.rl.envs import make_policy_env
-from tac_maniskill.rl.runs import prepare_run_dir, write_json
+from tac_maniskill.rl.runs import RUN_IN_USE_EXIT, RunInUse, lock_run, prepare_run_dir, write_json
 from tac_maniskill.tasks import ENV_IDS, task
 
 
@@ -384,6 +385,14 @@ def plot_keypoints(net: KeypointNet, samples, results, path: Path, title: str, n
 
 def main(args: Args) -> Path:
     _validate(args)
+    lock = lock_run(run_path(args))  # held to the end of the run: one process trains a run folder
+    try:
+        return _main_locked(args)
+    finally:
+        lock.close()
+
+
+def _main_locked(args: Args) -> Path:
     torch.set_num_threads(args.threads)
     out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path, episodes_path = out / "state.json", out / "episodes.jsonl"
@@ -480,4 +489,8 @@ def main(args: Args) -> Path:
 
 
 if __name__ == "__main__":
-    main(tyro.cli(Args))
+    try:
+        main(tyro.cli(Args))
+    except RunInUse as e:  # a distinct status, so that a lane can go on to its next run
+        print(f"train_keypoints_reinforce: {e}", file=sys.stderr)
+        sys.exit(RUN_IN_USE_EXIT)

@@ -41,6 +41,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -58,7 +59,8 @@ from tac_maniskill.rl.episode_measures import EpisodeBest, RecentEpisodes
 from tac_maniskill.rl.presets import PAPER_PPO, PAPER_ROLLOUT_ENVS, ppo_update_sizes
 from tac_maniskill.rl.obs_norm import RunningObsNorm, obs_normalizers
 from tac_maniskill.rl.ppo_diagnostics import UpdateDiagnostics
-from tac_maniskill.rl.runs import check_exp_name, prepare_run_dir, read_run_state, rebuild_run_state, write_json
+from tac_maniskill.rl.runs import (RUN_IN_USE_EXIT, RunInUse, check_exp_name, lock_run, prepare_run_dir, read_run_state,
+                                   rebuild_run_state, write_json)
 from tac_maniskill.tasks import ENV_IDS, REGISTRY, task
 
 REWARD_NORM_FILE = "reward_norm.pkl"
@@ -464,6 +466,14 @@ def main(args: Args) -> Path:
 
 def _train(args: Args) -> Path:
     total = _validate(args)
+    lock = lock_run(run_path(args))  # held to the end of the run: one process trains a run folder
+    try:
+        return _train_locked(args, total)
+    finally:
+        lock.close()
+
+
+def _train_locked(args: Args, total: int) -> Path:
     out = prepare_run_dir(run_path(args), args.resume, args.force)
     state_path = out / "state.json"
     if args.resume and (state_path.exists() or (out / "final.json").exists()):
@@ -558,4 +568,8 @@ def _train(args: Args) -> Path:
 
 
 if __name__ == "__main__":
-    main(cli())
+    try:
+        main(cli())
+    except RunInUse as e:  # a distinct status, so that a grid lane can go on to its next run
+        print(f"train_ppo: {e}", file=sys.stderr)
+        sys.exit(RUN_IN_USE_EXIT)

@@ -23,8 +23,10 @@ lane=${1:?usage: ppo_from_scratch.sh a|b}
 # the finished ones) first; before stopping, `run_archive.py save` and commit results/unfinished
 "$PY" baselines/run_archive.py restore
 
-run() {  # env_id method seed
-  "$PY" baselines/train_ppo.py --env-id "$1" --method "$2" --seed "$3" --num-envs 1 --checkpoint-every 10000 --resume
+run() {  # env_id method seed; a run another process is training (status 75) is left to it
+  local rc=0
+  "$PY" baselines/train_ppo.py --env-id "$1" --method "$2" --seed "$3" --num-envs 1 --checkpoint-every 10000 --resume || rc=$?
+  [ "$rc" -eq 0 ] || [ "$rc" -eq 75 ] || exit "$rc"
 }
 
 grid() {

@@ -45,8 +45,10 @@ esac
 chunk=50; case $case in block*) ;; *) chunk=10 ;; esac
 for stop in $(seq "$chunk" "$chunk" 1200); do
   for seed in 0 1 2; do
+    rc=0  # a run another process is training (status 75) is left to it
     "$PY" baselines/train_keypoints_reinforce.py "${task[@]}" \
         --object-cells --iterations 1200 --stop-at "$stop" --eval-every 25 --workers "$WORKERS" \
-        --run-dir "$run_dir" --seed "$seed" --resume
+        --run-dir "$run_dir" --seed "$seed" --resume || rc=$?
+    [ "$rc" -eq 0 ] || [ "$rc" -eq 75 ] || exit "$rc"
   done
 done

@@ -74,3 +74,47 @@ def test_train_ppo_corrupt_state_then_resume_from_the_checkpoint(tmp_path):
     assert state["finished"] and state["timesteps"] == 360
     assert [e["env_steps"] for e in state["evals"]] == [240, 360]  # the history before the loss survives
     assert json.loads((out / "final.json").read_text())["env_steps"] == 360
+
+
+def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
+    import os
+
+    from tac_maniskill.rl.runs import RunInUse, lock_run
+
+    run = tmp_path / "TAC-ButtonPress-v1" / "tac_manual" / "seed0"
+    held = lock_run(run)
+    with pytest.raises(RunInUse, match=rf"seed0 is being trained by another process \(pid {os.getpid()}; lock .*\.seed0\.lock\)"):
+        lock_run(run)
+    lock_run(run.parent / "seed1").close()  # another seed is another run
+    held.close()
+    lock_run(run).close()  # free once its holder lets go (or ends)
+
+
+def test_train_ppo_refuses_a_run_another_process_is_training(tmp_path):
+    import subprocess
+
+    from tac_maniskill.rl.runs import RUN_IN_USE_EXIT, lock_run
+
+    run = tmp_path / "TAC-ButtonPress-v1" / "tac_manual" / "seed0"
+    with lock_run(run):
+        done = subprocess.run([sys.executable, str(ROOT / "baselines" / "train_ppo.py"), "--env-id", "TAC-ButtonPress-v1",
+                               "--method", "tac_manual", "--run-dir", str(tmp_path), "--resume"],
+                              capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert done.returncode == RUN_IN_USE_EXIT, done.stderr[-2000:]
+    assert "is being trained by another process" in done.stderr and "Traceback" not in done.stderr
+    assert not (run / "state.json").exists()  # refused before it wrote anything
+
+
+def test_a_grid_lane_goes_on_past_a_run_in_use(tmp_path):
+    import subprocess
+
+    fake = tmp_path / "python"  # every train_ppo call answers "in use"; the lane must still try all its runs
+    fake.write_text('#!/bin/sh\ncase "$1" in baselines/train_ppo.py) echo "$@"; exit 75 ;; esac\n')
+    fake.chmod(0o755)
+    out = subprocess.run(["bash", str(ROOT / "benchmark" / "ppo_from_scratch.sh"), "a"], env={"PY": str(fake), "PATH": "/usr/bin:/bin"},
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    assert len(out.stdout.splitlines()) == 3 * (2 * 5 + 2 * 3) // 2
+    fake.write_text('#!/bin/sh\ncase "$1" in baselines/train_ppo.py) exit 1 ;; esac\n')  # a real failure still stops it
+    assert subprocess.run(["bash", str(ROOT / "benchmark" / "ppo_from_scratch.sh"), "a"], env={"PY": str(fake), "PATH": "/usr/bin:/bin"},
+                          capture_output=True, text=True, timeout=60).returncode == 1

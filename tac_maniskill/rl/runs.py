@@ -81,6 +81,44 @@ def rebuild_run_state(out) -> dict:
     return {"config": config, "timesteps": int(final.get("env_steps", 0)) if final else 0, "evals": evals, "finished": final is not None}
 
 
+#: exit status of a trainer refused because another process is training the same run (EX_TEMPFAIL)
+RUN_IN_USE_EXIT = 75
+
+
+class RunInUse(RuntimeError):
+    """Another live process holds the run folder's lock (:func:`lock_run`); the message names it."""
+
+
+def lock_run(out):
+    """Hold an exclusive lock on run folder ``out`` while the returned file stays open (at most the
+    process's life: the OS drops the lock when the process ends, however it ends). A second trainer
+    of the same run — two grid lanes reaching one entry, a hand-started run beside a lane — is a
+    :class:`RunInUse` naming the holder's pid instead of two processes writing one checkpoint.
+    The lock file is ``.<seed dir>.lock`` beside the folder, so ``--force`` can delete the folder
+    while holding it."""
+    import fcntl
+    import os
+    from pathlib import Path
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    path = out.parent / f".{out.name}.lock"
+    f = open(path, "a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "unknown"
+        f.close()
+        raise RunInUse(f"{out} is being trained by another process (pid {holder}; lock {path}); "
+                       "wait for it to finish or stop it first") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
+
+
 def prepare_run_dir(out, resume: bool, force: bool):
     """Make a run directory ready: refuse one that already holds a run (finished or not, by its
     ``state.json``) unless ``resume`` (continue it) or ``force`` (delete and start over); a
