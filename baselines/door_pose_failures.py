@@ -8,11 +8,14 @@ pose drawn from its seed (``seed + 1000 k + v`` for episode k of variation v, as
 ``evaluate.py`` and ``evaluate_keypoints.py`` seed them): the door's distance, lateral offset and
 yaw (``tac_maniskill.envs.door_open``). Each episode of the evaluations (JSONs with ``results``
 of ``variation``, ``episode``, ``success``) is reset once more, unrun, to read that pose and the
-ground-truth ``handle_top`` (world frame, m; the robot's base at the origin facing +x, the
+ground-truth ``handle_top`` (world frame, m; the robot's base at x = −0.615 facing +x, the
 camera at y = −0.30), and the failures are counted per episode and by bins of the handle's
-lateral position ``handle_top_y`` (``--y-edges``). Evaluations of the same episodes by several
-policies fail together where the pose is what defeats them. Writes per episode ``variation``,
-``episode``, ``handle_top``, ``door_x``, ``door_yaw``, ``runs``, ``failures``, and ``bins``.
+lateral position ``handle_top_y`` (``--y-edges``), of its distance from the arm's shoulder
+``reach_m`` (the Panda's second joint, 0.333 m above its base; ``--reach-edges``), and of both.
+Evaluations of the same episodes by several policies fail together where the pose is what
+defeats them. Writes per episode ``variation``, ``episode``, ``handle_top``, ``door_x``,
+``door_yaw``, ``reach_m``, ``runs``, ``failures``, and ``bins`` (by y), ``reach_bins`` and
+``cross_bins`` (reach × y).
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ class Args:
     """the evaluations' --seed"""
     y_edges: list[float] = field(default_factory=lambda: [0.0, 0.04])
     """bin edges of handle_top's world y, m"""
+    reach_edges: list[float] = field(default_factory=lambda: [0.72, 0.76])
+    """bin edges of handle_top's distance from the arm's shoulder, m"""
     out: Optional[Path] = None
 
 
@@ -59,7 +64,8 @@ def load_episodes(paths: list[Path]) -> tuple[dict, Optional[str]]:
 
 
 def episode_poses(keys, handle_family: Optional[str], seed: int = 0) -> dict:
-    """``{(variation, episode): {handle_top, door_x, door_yaw}}``: each episode's pose after its seeded reset."""
+    """``{(variation, episode): {handle_top, door_x, door_yaw, reach_m}}``: each episode's pose after its
+    seeded reset; ``reach_m`` is ``handle_top``'s distance from the arm's shoulder (``panda_link2``'s origin)."""
     from tac_maniskill.rl.envs import make_policy_env
 
     poses = {}
@@ -70,11 +76,44 @@ def episode_poses(keys, handle_family: Optional[str], seed: int = 0) -> dict:
             env.reset(seed=seed + 1000 * k + v)
             u = env.unwrapped
             p, q = u.door.pose.p[0].tolist(), u.door.pose.q[0].tolist()
-            top = u.semantic_keypoints()[0, u.keypoint_names.index("handle_top")].tolist()
-            poses[v, k] = {"handle_top": [round(c, 4) for c in top], "door_x": round(p[0], 4),
-                           "door_yaw": round(float(2 * np.arctan2(q[3], q[0])), 4)}
+            top = u.semantic_keypoints()[0, u.keypoint_names.index("handle_top")]
+            shoulder = u.agent.robot.links_map["panda_link2"].pose.p[0]
+            poses[v, k] = {"handle_top": [round(c, 4) for c in top.tolist()], "door_x": round(p[0], 4),
+                           "door_yaw": round(float(2 * np.arctan2(q[3], q[0])), 4),
+                           "reach_m": round(float((top - shoulder).norm()), 4)}
         env.close()
     return poses
+
+
+def bin_failures(episodes: list[dict], by: dict) -> list[dict]:
+    """The episodes' runs and failures per cell of the bins ``by`` = ``{name: (value of an episode,
+    edges)}`` (several names: their cross product; a cell is ``lo < value <= hi``, ``None`` an
+    open end)."""
+    import itertools
+
+    spans = {name: list(zip([-np.inf] + edges, edges + [np.inf])) for name, (_, edges) in by.items()}
+    cells = []
+    for combo in itertools.product(*spans.values()):
+        inside = [e for e in episodes if all(lo < value(e) <= hi for (value, _), (lo, hi) in zip(by.values(), combo))]
+        n_runs, fails = sum(e["runs"] for e in inside), sum(e["failures"] for e in inside)
+        cell = {name: [None if np.isinf(lo) else lo, None if np.isinf(hi) else hi] for name, (lo, hi) in zip(by, combo)}
+        cells.append({**cell, "episodes": len(inside), "runs": n_runs, "failures": fails,
+                      "success": round(1 - fails / n_runs, 4) if n_runs else None})
+    return cells
+
+
+def _span(lo, hi) -> str:
+    return f"{'' if lo is None else f'> {lo:g}'}{' and ' if lo is not None and hi is not None else ''}{'' if hi is None else f'≤ {hi:g}'}"
+
+
+def print_bins(cells: list[dict]) -> None:
+    names = [k for k in cells[0] if k not in ("episodes", "runs", "failures", "success")]
+    print("| " + " | ".join(f"{n} (m)" for n in names) + " | episodes | runs | failures | success |")
+    print("|" + "---|" * (len(names) + 4))
+    for c in cells:
+        spans = " | ".join(_span(*c[n]) for n in names)
+        print(f"| {spans} | {c['episodes']} | {c['runs']} | {c['failures']} | {'–' if c['success'] is None else format(c['success'], '.3f')} |")
+    print()
 
 
 def main(args: Args) -> dict:
@@ -88,20 +127,14 @@ def main(args: Args) -> dict:
     poses = episode_poses(runs, family, args.seed)
     episodes = [{"variation": v, "episode": k, **poses[v, k], "runs": len(s), "failures": s.count(False)}
                 for (v, k), s in sorted(runs.items())]
-    bounds = [-np.inf] + edges + [np.inf]
-    bins = []
-    for lo, hi in zip(bounds[:-1], bounds[1:]):
-        inside = [e for e in episodes if lo < e["handle_top"][1] <= hi]
-        n_runs = sum(e["runs"] for e in inside)
-        bins.append({"handle_top_y": [None if np.isinf(lo) else lo, None if np.isinf(hi) else hi], "episodes": len(inside),
-                     "runs": n_runs, "failures": sum(e["failures"] for e in inside),
-                     "success": round(1 - sum(e["failures"] for e in inside) / n_runs, 4) if n_runs else None})
-    print("| handle_top y (m) | episodes | runs | failures | success |\n|---|---|---|---|---|")
-    for b in bins:
-        lo, hi = b["handle_top_y"]
-        span = f"{'' if lo is None else f'> {lo:g}'}{' and ' if lo is not None and hi is not None else ''}{'' if hi is None else f'≤ {hi:g}'}"
-        print(f"| {span} | {b['episodes']} | {b['runs']} | {b['failures']} | {'–' if b['success'] is None else format(b['success'], '.3f')} |")
-    out = {"handle_family": family, "seed": args.seed, "evals": [str(p) for p in args.evals], "episodes": episodes, "bins": bins}
+    bins = bin_failures(episodes, {"handle_top_y": (lambda e: e["handle_top"][1], edges)})
+    reach_bins = bin_failures(episodes, {"reach_m": (lambda e: e["reach_m"], sorted(args.reach_edges))})
+    cross_bins = bin_failures(episodes, {"reach_m": (lambda e: e["reach_m"], sorted(args.reach_edges)),
+                                         "handle_top_y": (lambda e: e["handle_top"][1], edges)})
+    for table in (bins, reach_bins, cross_bins):
+        print_bins(table)
+    out = {"handle_family": family, "seed": args.seed, "evals": [str(p) for p in args.evals], "episodes": episodes, "bins": bins,
+           "reach_bins": reach_bins, "cross_bins": cross_bins}
     if args.out is not None:
         write_json(args.out, out)
     return out
