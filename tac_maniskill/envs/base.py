@@ -40,6 +40,7 @@ from tac_maniskill import assets
 from tac_maniskill.assets.shapes import ObjectGeometry
 from tac_maniskill.assets.variations import SPLITS, load_variations
 from tac_maniskill.envs.ee_pose_cache import cache_ee_pose_at_base
+from tac_maniskill.envs.ik_retry import retry_failed_ik
 from tac_maniskill.envs.link_pose_cache import cache_link_poses
 
 #: The module gymnasium imports for an id ``"tac_maniskill:<id>"`` (``gym.make`` then finds the task).
@@ -92,6 +93,7 @@ class TACBaseEnv(BaseEnv):
         variation_group: str | None = None,
         variation_pool: tuple[int, ...] | list[int] | None = None,
         robot_init_qpos_noise: float = 0.02,
+        ik_retry: bool = False,
         **kwargs,
     ):
         if split not in SPLITS:
@@ -109,6 +111,9 @@ class TACBaseEnv(BaseEnv):
         self.fixed_variation = variation
         self.variation_pool = self._check_variation_pool(variation_pool, variation, split)
         self.robot_init_qpos_noise = robot_init_qpos_noise
+        if not isinstance(ik_retry, bool):
+            raise ValueError(f"ik_retry={ik_retry!r}: allowed True or False")
+        self.ik_retry = ik_retry
         if kwargs.get("control_mode") is None:  # absent or None (what ManiSkill's scripts pass without the flag)
             kwargs["control_mode"] = DEFAULT_CONTROL_MODE
         if variation is None:
@@ -162,6 +167,8 @@ class TACBaseEnv(BaseEnv):
     def _load_agent(self, options: dict):
         super()._load_agent(options, ROBOT_BASE_POSE)
         cache_ee_pose_at_base(self.agent)  # the same simulation, ~half the arm controller's CPU time
+        if self.ik_retry:  # a step the CPU IK cannot solve is sent smaller instead of holding the arm still
+            retry_failed_ik(self.agent)
         cache_link_poses(self, (self.agent.tcp, self.agent.robot.root))  # one read of each per physics state
 
     def _load_scene(self, options: dict):
