@@ -32,7 +32,8 @@ from typing import Literal, Optional
 import tyro
 
 from tac_maniskill.rl.checkpoints import check_policy_spaces, find_checkpoint_metadata, metadata_files
-from tac_maniskill.rl.envs import KEYPOINT_METHODS, METHODS, check_env_id, check_keypoints, check_method, check_variation_indices
+from tac_maniskill.rl.envs import (KEYPOINT_METHODS, METHODS, check_env_id, check_keypoints, check_method, check_variation_indices,
+                                   env_default_kwargs)
 from tac_maniskill.rl.evaluation import evaluate_policy
 from tac_maniskill.tasks import task
 
@@ -68,6 +69,9 @@ class Args:
     deterministic: bool = True
     """the policy's most likely action (default) or, with --no-deterministic, actions sampled
     from it as in training"""
+    ik_retry: bool = False
+    """the arm sends a step its CPU IK cannot solve at 1/2, then 1/4 of its size instead of holding
+    still (the tasks' ik_retry, tac_maniskill.envs.ik_retry); the policies here were trained without it"""
 
 
 def variation_group(env_id: str, handle_family: Optional[str], group: Optional[str]) -> Optional[str]:
@@ -86,23 +90,6 @@ def variation_group(env_id: str, handle_family: Optional[str], group: Optional[s
     if group is not None and group not in TASK_GROUPS[t.task]:
         raise ValueError(f"variation group {group!r} for {env_id}: allowed {list(TASK_GROUPS[t.task])}")
     return group
-
-
-@contextlib.contextmanager
-def env_default_kwargs(env_id: str, **kwargs):
-    """Make ``gym.make(env_id)`` default to ``kwargs`` (in this process, while the block runs):
-    how the policy envs, which set only the door's ``handle_family``, get another variation
-    group of the button or the block."""
-    import gymnasium as gym
-
-    spec = gym.spec(env_id)
-    saved = dict(spec.kwargs)
-    spec.kwargs.update(kwargs)
-    try:
-        yield
-    finally:
-        spec.kwargs.clear()
-        spec.kwargs.update(saved)
 
 
 def main(args: Args) -> dict:
@@ -151,7 +138,8 @@ def main(args: Args) -> dict:
 
         torch.manual_seed(args.seed)  # sampled actions: the same seed gives the same episodes
     door = task(args.env_id).task == "door_open"
-    groups = contextlib.nullcontext() if door or group is None else env_default_kwargs(args.env_id, variation_group=group)
+    defaults = ({} if door or group is None else {"variation_group": group}) | ({"ik_retry": True} if args.ik_retry else {})
+    groups = env_default_kwargs(args.env_id, **defaults) if defaults else contextlib.nullcontext()
     traces: list | None = [] if args.trace is not None else None
     with groups:
         res = evaluate_policy(model, args.env_id, method, variations, args.episodes_per_variation, seed=args.seed, split=args.split,
@@ -159,7 +147,7 @@ def main(args: Args) -> dict:
                               handle_family=group if door else None, video_path=args.video, progress=True, traces=traces)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
            "handle_family": group if door else None, "variation_group": group or task(args.env_id).default_group, "split": args.split,
-           "keypoints": keypoints, "deterministic": args.deterministic, **res}
+           "keypoints": keypoints, "deterministic": args.deterministic, "ik_retry": args.ik_retry, **res}
     print(f"{args.env_id} {method} ({'deterministic' if args.deterministic else 'sampled'} actions): "
           f"success {res['success_rate']:.3f} over {len(res['results'])} episodes")
     still = [r for r in res["results"] if "still_from" in r]

@@ -20,6 +20,7 @@ into it and their distance, over ψθ's heat map.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ import train_keypoints_reinforce as T
 
 from tac_maniskill.keypoints.provider import GroundTruthKeypoints, resolve_provider
 from tac_maniskill.reinforce.keypoint_net import KeypointNet
+from tac_maniskill.rl.envs import env_default_kwargs
 
 
 @dataclass
@@ -52,6 +54,9 @@ class Args:
     """the frozen policy samples its actions (seeded per episode); default: as the ψθ checkpoint
     was trained (learned), else greedy"""
     seed: int = 0
+    ik_retry: bool = False
+    """the arm sends a step its CPU IK cannot solve at 1/2, then 1/4 of its size instead of holding
+    still (the tasks' ik_retry, tac_maniskill.envs.ik_retry); the frozen policies and ψθ were trained without it"""
     out: Optional[Path] = None
     overlay: Optional[Path] = None
     """--source learned: a PNG of the evaluated images, ψθ's chosen cell against the ground-truth keypoint"""
@@ -118,22 +123,24 @@ def main(args: Args) -> dict:
         net.eval()
     results, samples = [], []
     runs = [(v, k) for v in range(args.variations) for k in range(args.episodes_per_variation)]
-    for v, k in tqdm(runs, desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
-        seed = args.seed + 1000 * k
-        if args.source == "learned":
-            ev = T.evaluate_greedy(targs, net, policy, [v], seed=seed, keep_samples=args.overlay is not None, truth=name)
-            res = ev["results"][0]
-            samples += ev.get("samples", [])
-        else:
-            provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
-            env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
-                                    handle_family=args.handle_family)
-            r = T.policy_episode(env, policy, seed + v, sampled)
-            env.close()
-            res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
-        results.append({**res, "episode": k})
+    retry = env_default_kwargs(args.env_id, ik_retry=True) if args.ik_retry else contextlib.nullcontext()
+    with retry:  # every env made below (gym.make's defaults)
+        for v, k in tqdm(runs, desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
+            seed = args.seed + 1000 * k
+            if args.source == "learned":
+                ev = T.evaluate_greedy(targs, net, policy, [v], seed=seed, keep_samples=args.overlay is not None, truth=name)
+                res = ev["results"][0]
+                samples += ev.get("samples", [])
+            else:
+                provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
+                env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
+                                        handle_family=args.handle_family)
+                r = T.policy_episode(env, policy, seed + v, sampled)
+                env.close()
+                res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
+            results.append({**res, "episode": k})
     out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name, "sampled_actions": sampled,
-           "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
+           "ik_retry": args.ik_retry, "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
            "success_rate": float(np.mean([r["success"] for r in results])), "results": results}
     print(f"{args.env_id} {args.handle_family or ''} {args.source}: success {out['success_rate']:.3f} over {len(results)} episodes "
           f"({args.episodes_per_variation} per held-out variation)")

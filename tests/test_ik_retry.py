@@ -76,3 +76,17 @@ def test_steps_the_ik_solves_are_bit_for_bit_maniskills(env_id):
 def test_ik_retry_must_be_a_bool():
     with pytest.raises(ValueError, match=r"ik_retry='yes': allowed True or False"):
         gym.make("TAC-ButtonPress-v1", ik_retry="yes")
+
+
+def test_evaluations_switch_it_on_for_every_env_they_make():
+    from tac_maniskill.rl.envs import env_default_kwargs, make_policy_env
+
+    with env_default_kwargs("TAC-DoorOpen-v1", ik_retry=True):  # what evaluate.py / evaluate_keypoints.py --ik-retry do
+        env = make_policy_env("TAC-DoorOpen-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:handle_top")
+    env.reset(seed=0)
+    assert type(_arm(env)) is IKRetryEEPoseController
+    env.close()
+    env = make_policy_env("TAC-DoorOpen-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:handle_top")
+    env.reset(seed=0)
+    assert type(_arm(env)) is CachedEEPoseController  # the default is ManiSkill's behaviour
+    env.close()

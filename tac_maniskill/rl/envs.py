@@ -15,6 +15,7 @@ thunk of it for SB3's vector envs, :func:`make_batched_vec_env` many scenes in o
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any, Callable
 
 import gymnasium as gym
@@ -171,6 +172,21 @@ def _tac_env(env: gym.Env, env_id: str, method: str, keypoints: Any, priority_le
     provider = "ground_truth" if method == "tac_manual" else keypoints
     levels = PRIORITY_LEVELS[env_id] if priority_levels is None else priority_levels
     return TACWrapper(env, controllers=METHOD_CONTROLLERS[method], keypoints=provider, priority_levels=levels, hold_steps=hold_steps)
+
+
+@contextlib.contextmanager
+def env_default_kwargs(env_id: str, **kwargs):
+    """Make ``gym.make(env_id)`` default to ``kwargs`` (in this process, while the block runs):
+    how the policy envs, which set only the door's ``handle_family``, get another variation
+    group of the button or the block, or the tasks' ``ik_retry``."""
+    spec = gym.spec(env_id)
+    saved = dict(spec.kwargs)
+    spec.kwargs.update(kwargs)
+    try:
+        yield
+    finally:
+        spec.kwargs.clear()
+        spec.kwargs.update(saved)
 
 
 def make_policy_env(
