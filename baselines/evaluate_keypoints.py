@@ -54,9 +54,10 @@ class Args:
     """the frozen policy samples its actions (seeded per episode); default: as the ψθ checkpoint
     was trained (learned), else greedy"""
     seed: int = 0
-    ik_retry: bool = False
+    ik_retry: Optional[bool] = None
     """the arm sends a step its CPU IK cannot solve at 1/2, then 1/4 of its size instead of holding
-    still (the tasks' ik_retry, tac_maniskill.envs.ik_retry); the frozen policies and ψθ were trained without it"""
+    still (the tasks' ik_retry, tac_maniskill.envs.ik_retry; the frozen policies and ψθ were trained
+    without it); default: as the ψθ checkpoint was shipped (ship.py keypoint-net --ik-retry), else off"""
     out: Optional[Path] = None
     overlay: Optional[Path] = None
     """--source learned: a PNG of the evaluated images, ψθ's chosen cell against the ground-truth keypoint"""
@@ -123,7 +124,8 @@ def main(args: Args) -> dict:
         net.eval()
     results, samples = [], []
     runs = [(v, k) for v in range(args.variations) for k in range(args.episodes_per_variation)]
-    retry = env_default_kwargs(args.env_id, ik_retry=True) if args.ik_retry else contextlib.nullcontext()
+    ik_retry = bool(ck.get("ik_retry", False)) if args.ik_retry is None and learned else bool(args.ik_retry)
+    retry = env_default_kwargs(args.env_id, ik_retry=True) if ik_retry else contextlib.nullcontext()
     with retry:  # every env made below (gym.make's defaults)
         for v, k in tqdm(runs, desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
             seed = args.seed + 1000 * k
@@ -140,7 +142,7 @@ def main(args: Args) -> dict:
                 res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
             results.append({**res, "episode": k})
     out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name, "sampled_actions": sampled,
-           "ik_retry": args.ik_retry, "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
+           "ik_retry": ik_retry, "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
            "success_rate": float(np.mean([r["success"] for r in results])), "results": results}
     print(f"{args.env_id} {args.handle_family or ''} {args.source}: success {out['success_rate']:.3f} over {len(results)} episodes "
           f"({args.episodes_per_variation} per held-out variation)")

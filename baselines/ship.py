@@ -58,6 +58,9 @@ class KeypointNet:
     episodes_per_variation: int = 3
     variations: int = 15
     """--resume-point: the held-out variations evaluated (the first N of the test split)"""
+    ik_retry: bool = False
+    """the shipped ψθ goes with the tasks' ik_retry (a step the arm's CPU IK cannot solve is sent smaller):
+    stored in the checkpoint, so evaluate_keypoints.py evaluates it that way unless told otherwise"""
 
 
 @dataclass
@@ -153,12 +156,14 @@ def _keypoint_net_source(run: Path, resume_point: bool, iteration: int | None) -
 
 
 def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episodes_per_variation: int = 3, variations: int = 15,
-                      iteration: int | None = None) -> Path:
+                      iteration: int | None = None, ik_retry: bool = False) -> Path:
     if not policy.exists() or not policy.with_suffix(".json").exists():
         raise FileNotFoundError(f"ship the frozen policy first: {policy} (and its .json) not found")
     ck, record = _keypoint_net_source(run, resume_point, iteration)
     ck["net"] = {k: v.half() for k, v in ck["net"].items()}
     ck["policy"] = str(policy)
+    if ik_retry:
+        ck["ik_retry"] = True
     name = ck["env_id"] + (f"-{ck['handle_family']}" if ck.get("handle_family") else "")
     dest = assets_dir() / "reinforce" / f"{name}.pt"
     dest.parent.mkdir(parents=True, exist_ok=True)
@@ -168,8 +173,10 @@ def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episo
 
         ev = evaluate_keypoints.main(evaluate_keypoints.Args(env_id=ck["env_id"], handle_family=ck["handle_family"], keypoint_net=dest,
                                                              variations=variations, episodes_per_variation=episodes_per_variation,
-                                                             out=dest.with_name(f"{name}.eval.json")))
+                                                             ik_retry=ik_retry, out=dest.with_name(f"{name}.eval.json")))
         record |= {"held_out_success": ev["success_rate"], "held_out_episodes": len(ev["results"]), "evaluation": f"{name}.eval.json"}
+    if ik_retry:
+        record["ik_retry"] = True
     dest.with_suffix(".json").write_text(json.dumps(record | {"from_run": str(run), "policy": str(policy)}, indent=2) + "\n")
     return dest
 
@@ -180,7 +187,8 @@ def main(args: Policy | Clone | KeypointNet) -> Path:
     elif isinstance(args, Clone):
         dest = ship_clone(args.checkpoint, args.name)
     else:
-        dest = ship_keypoint_net(args.run, args.policy, args.resume_point, args.episodes_per_variation, args.variations, args.iteration)
+        dest = ship_keypoint_net(args.run, args.policy, args.resume_point, args.episodes_per_variation, args.variations, args.iteration,
+                                 args.ik_retry)
     print(f"shipped {dest}")
     return dest
 

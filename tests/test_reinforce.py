@@ -248,6 +248,15 @@ def test_trainer_runs_resumes_and_evaluates(tmp_path, single_keypoint_policy, mo
     record = json.loads(dest.with_suffix(".json").read_text())
     assert record["iterations"] == 2 and not record["unfinished"] and record["held_out_episodes"] == 1
     assert record["held_out_success"] == json.loads((dest.parent / record["evaluation"]).read_text())["success_rate"]
+    assert "ik_retry" not in record and not json.loads((dest.parent / record["evaluation"]).read_text())["ik_retry"]
+    # shipped to go with the arm's IK retry: the checkpoint carries it, and its evaluation (and a later one) use it
+    dest = ship.main(ship.KeypointNet(run=out, policy=single_keypoint_policy, iteration=2, variations=1, episodes_per_variation=1,
+                                      ik_retry=True))
+    record = json.loads(dest.with_suffix(".json").read_text())
+    assert record["ik_retry"] and torch.load(dest, weights_only=False)["ik_retry"]
+    assert json.loads((dest.parent / record["evaluation"]).read_text())["ik_retry"]
+    again = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", keypoint_net=dest, variations=1))
+    assert again["ik_retry"] and again["success_rate"] == record["held_out_success"]
     gt = evaluate_keypoints.main(evaluate_keypoints.Args(env_id="TAC-BlockTumble-v1", source="ground_truth",
                                                          policy=single_keypoint_policy, variations=1))
     assert gt["source"] == "ground_truth" and len(gt["results"]) == 1
