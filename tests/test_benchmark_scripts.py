@@ -124,3 +124,20 @@ def test_the_mixed_clone_fine_tune_oversamples_the_blocks_the_plan_lets_slide():
     low_deep = [i for i, s in enumerate(load_variations("block_tumble", "train")) if s.size[2] < 0.14 and s.size[0] / s.size[2] >= 1.08]
     assert args.resume and args.init_from.name == "TAC-BlockTumble-v1_tac_keypoints_axes_single_mixed.zip" and (ROOT / args.init_from).is_file()
     assert all(args.train_variations.count(i) == (5 if i in low_deep else 1) for i in range(100))
+
+
+def test_the_ik_retry_evaluations_parse_switch_it_on_and_name_committed_files():
+    import evaluate
+    import evaluate_keypoints
+
+    out = subprocess.run(["bash", str(ROOT / "benchmark" / "ik_retry.sh")], env={"PY": "echo", "PATH": "/usr/bin:/bin"},
+                         capture_output=True, text=True, check=True).stdout
+    runs = [shlex.split(line) for line in out.splitlines() if line.strip()]
+    assert len(runs) == 3 + 2 + 3 + 1 + 2 + 1
+    for c in runs:
+        module = {"baselines/evaluate.py": evaluate, "baselines/evaluate_keypoints.py": evaluate_keypoints}[c[0]]
+        args = tyro.cli(module.Args, args=c[1:])
+        assert args.ik_retry is True and args.episodes_per_variation == 3
+        assert str(args.out).startswith("results/reinforce/ik_retry/")
+        for path in (getattr(args, "checkpoint", None), getattr(args, "policy", None), getattr(args, "keypoint_net", None)):
+            assert path is None or (ROOT / path).exists(), path
