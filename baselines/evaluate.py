@@ -138,13 +138,13 @@ def main(args: Args) -> dict:
 
         torch.manual_seed(args.seed)  # sampled actions: the same seed gives the same episodes
     door = task(args.env_id).task == "door_open"
-    defaults = ({} if door or group is None else {"variation_group": group}) | ({"ik_retry": True} if args.ik_retry else {})
-    groups = env_default_kwargs(args.env_id, **defaults) if defaults else contextlib.nullcontext()
+    groups = contextlib.nullcontext() if door or group is None else env_default_kwargs(args.env_id, variation_group=group)
     traces: list | None = [] if args.trace is not None else None
     with groups:
         res = evaluate_policy(model, args.env_id, method, variations, args.episodes_per_variation, seed=args.seed, split=args.split,
                               deterministic=args.deterministic, keypoints=keypoints, priority_levels=levels,
-                              handle_family=group if door else None, video_path=args.video, progress=True, traces=traces)
+                              handle_family=group if door else None, video_path=args.video, progress=True, traces=traces,
+                              ik_retry=args.ik_retry)
     out = {"env_id": args.env_id, "method": method, "seed": meta.get("seed"), "checkpoint": str(args.checkpoint),
            "handle_family": group if door else None, "variation_group": group or task(args.env_id).default_group, "split": args.split,
            "keypoints": keypoints, "deterministic": args.deterministic, "ik_retry": args.ik_retry, **res}

@@ -20,7 +20,6 @@ into it and their distance, over ψθ's heat map.
 
 from __future__ import annotations
 
-import contextlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,7 +34,6 @@ import train_keypoints_reinforce as T
 
 from tac_maniskill.keypoints.provider import GroundTruthKeypoints, resolve_provider
 from tac_maniskill.reinforce.keypoint_net import KeypointNet
-from tac_maniskill.rl.envs import env_default_kwargs
 
 
 @dataclass
@@ -89,7 +87,7 @@ def run_settings(path: Path, ck: dict) -> dict:
                          "give a final.pt, a shipped ψθ or a run's checkpoints/latest.pt")
     config = json.loads(state_path.read_text())["config"]
     keys = ("env_id", "handle_family", "object_cells", "sampled_actions", "policy")
-    return {**ck, **{k: config[k] for k in keys}, "iterations": ck.get("iteration")}
+    return {**ck, **{k: config[k] for k in keys}, "iterations": ck.get("iteration")} | ({"ik_retry": True} if config.get("ik_retry") else {})
 
 
 def main(args: Args) -> dict:
@@ -112,10 +110,12 @@ def main(args: Args) -> dict:
         policy_path = args.policy
     learned = args.source == "learned"
     sampled = args.sampled_actions
+    ik_retry = bool(ck.get("ik_retry", False)) if args.ik_retry is None and learned else bool(args.ik_retry)
     if sampled is None:  # as the ψθ checkpoint was trained; greedy for the other sources
         sampled = bool(ck.get("sampled_actions", False)) if learned else False
     targs = T.Args(env_id=args.env_id, policy=policy_path, handle_family=args.handle_family,
-                   object_cells=bool(ck.get("object_cells", False)) if learned else False, sampled_actions=sampled)
+                   object_cells=bool(ck.get("object_cells", False)) if learned else False, sampled_actions=sampled,
+                   ik_retry=ik_retry)
     T._validate(targs)
     policy, meta = T.load_frozen_policy(targs)
     name = T.policy_keypoint(meta)
@@ -124,23 +124,20 @@ def main(args: Args) -> dict:
         net.eval()
     results, samples = [], []
     runs = [(v, k) for v in range(args.variations) for k in range(args.episodes_per_variation)]
-    ik_retry = bool(ck.get("ik_retry", False)) if args.ik_retry is None and learned else bool(args.ik_retry)
-    retry = env_default_kwargs(args.env_id, ik_retry=True) if ik_retry else contextlib.nullcontext()
-    with retry:  # every env made below (gym.make's defaults)
-        for v, k in tqdm(runs, desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
-            seed = args.seed + 1000 * k
-            if args.source == "learned":
-                ev = T.evaluate_greedy(targs, net, policy, [v], seed=seed, keep_samples=args.overlay is not None, truth=name)
-                res = ev["results"][0]
-                samples += ev.get("samples", [])
-            else:
-                provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
-                env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
-                                        handle_family=args.handle_family)
-                r = T.policy_episode(env, policy, seed + v, sampled)
-                env.close()
-                res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
-            results.append({**res, "episode": k})
+    for v, k in tqdm(runs, desc=f"{args.env_id} {args.handle_family or ''} {args.source}"):
+        seed = args.seed + 1000 * k
+        if args.source == "learned":
+            ev = T.evaluate_greedy(targs, net, policy, [v], seed=seed, keep_samples=args.overlay is not None, truth=name)
+            res = ev["results"][0]
+            samples += ev.get("samples", [])
+        else:
+            provider = GroundTruthKeypoints([name]) if args.source == "ground_truth" else SelectKeypoint("descriptor", name)
+            env = T.make_policy_env(args.env_id, "tac_keypoints_axes", split="test", variation=v, keypoints=provider,
+                                    handle_family=args.handle_family, ik_retry=ik_retry)
+            r = T.policy_episode(env, policy, seed + v, sampled)
+            env.close()
+            res = {"variation": v, "success": r["success"], "return": round(r["return"], 3), "steps": r["steps"]}
+        results.append({**res, "episode": k})
     out = {"env_id": args.env_id, "handle_family": args.handle_family, "source": args.source, "keypoint": name, "sampled_actions": sampled,
            "ik_retry": ik_retry, "policy": str(policy_path), "keypoint_net": str(args.keypoint_net) if args.keypoint_net else None,
            "success_rate": float(np.mean([r["success"] for r in results])), "results": results}

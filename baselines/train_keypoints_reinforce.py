@@ -88,6 +88,9 @@ class Args:
     sampled_actions: bool = False
     """the frozen policy samples its actions (seeded per episode) instead of taking the most
     likely ones: for a policy whose greedy actions stall where sampling does not (the door's)"""
+    ik_retry: bool = False
+    """the tasks' ik_retry: a step the arm's CPU IK cannot solve is sent at 1/2, then 1/4 of its size
+    instead of holding the arm still (tac_maniskill.envs.ik_retry; its run folder gets an -ik_retry suffix)"""
     eval_every: int = 25
     """iterations between held-out evaluations (greedy keypoint, one episode per test variation)"""
     eval_variations: int = 15
@@ -121,6 +124,7 @@ def run_path(args: Args) -> Path:
     name = args.env_id + (f"-{args.handle_family}" if args.handle_family else "") + ("-object_cells" if args.object_cells else "")
     name += "-sampled_actions" if args.sampled_actions else ""
     name += "" if args.decoder_norm else "-relu_decoder"
+    name += "-ik_retry" if args.ik_retry else ""
     return args.run_dir / name / f"seed{args.seed}"
 
 
@@ -179,7 +183,7 @@ def stall_rule(args: Args) -> Optional[StallStop]:
 def pool_kwargs(args: Args) -> dict:
     """The rollout workers' arguments for a run's settings."""
     return dict(env_id=args.env_id, policy=str(args.policy), handle_family=args.handle_family, object_cells=args.object_cells,
-                sampled_actions=args.sampled_actions, stall=stall_rule(args), decoder_norm=args.decoder_norm)
+                sampled_actions=args.sampled_actions, stall=stall_rule(args), decoder_norm=args.decoder_norm, ik_retry=args.ik_retry)
 
 
 def make_pool(args: Args) -> RolloutPool:
@@ -247,7 +251,7 @@ def truncate_episodes(path: Path, iteration: int) -> None:
 
 def make_env(args: Args, provider: LearnedKeypoints, split: str, variation: int | None = None):
     return make_policy_env(args.env_id, "tac_keypoints_axes", split=split, variation=variation, keypoints=provider,
-                           handle_family=args.handle_family)
+                           handle_family=args.handle_family, ik_retry=args.ik_retry)
 
 
 def run_episode(env, policy, provider: LearnedKeypoints, seed: int, sampled: bool = False) -> dict:
@@ -297,7 +301,7 @@ def keypoint_net_record(args: Args, net: KeypointNet, iterations: int, half: boo
     weights = {k: v.half() if half else v for k, v in net.state_dict().items()}
     return {"net": weights, "num_keypoints": net.num_keypoints, "env_id": args.env_id, "handle_family": args.handle_family,
             "object_cells": args.object_cells, "sampled_actions": args.sampled_actions, "policy": str(args.policy),
-            "iterations": iterations}
+            "iterations": iterations} | ({"ik_retry": True} if args.ik_retry else {})
 
 
 def eval_checkpoint_path(run: Path, iteration: int) -> Path:

@@ -78,15 +78,20 @@ def test_ik_retry_must_be_a_bool():
         gym.make("TAC-ButtonPress-v1", ik_retry="yes")
 
 
-def test_evaluations_switch_it_on_for_every_env_they_make():
-    from tac_maniskill.rl.envs import env_default_kwargs, make_policy_env
+def test_policy_envs_and_the_reinforce_trainer_pass_it_on():
+    import train_keypoints_reinforce as T
 
-    with env_default_kwargs("TAC-DoorOpen-v1", ik_retry=True):  # what evaluate.py / evaluate_keypoints.py --ik-retry do
-        env = make_policy_env("TAC-DoorOpen-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:handle_top")
-    env.reset(seed=0)
-    assert type(_arm(env)) is IKRetryEEPoseController
-    env.close()
-    env = make_policy_env("TAC-DoorOpen-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:handle_top")
-    env.reset(seed=0)
-    assert type(_arm(env)) is CachedEEPoseController  # the default is ManiSkill's behaviour
-    env.close()
+    from tac_maniskill.reinforce.keypoint_net import KeypointNet
+    from tac_maniskill.rl.envs import make_policy_env
+
+    for retry, cls in ((True, IKRetryEEPoseController), (False, CachedEEPoseController)):  # off: ManiSkill's behaviour
+        env = make_policy_env("TAC-DoorOpen-v1", "tac_keypoints_axes", split="test", variation=0, keypoints="ground_truth:handle_top",
+                              ik_retry=retry)
+        env.reset(seed=0)
+        assert type(_arm(env)) is cls
+        env.close()
+    args = T.Args(env_id="TAC-BlockTumble-v1", ik_retry=True)
+    assert T.run_path(args).parent.name.endswith("-ik_retry")  # a run folder holds one arm controller
+    assert not T.run_path(T.Args(env_id="TAC-BlockTumble-v1")).parent.name.endswith("-ik_retry")
+    assert T.pool_kwargs(args)["ik_retry"] is True
+    assert T.keypoint_net_record(args, KeypointNet(num_keypoints=1), 3)["ik_retry"] is True  # evaluate_keypoints.py's default

@@ -193,14 +193,14 @@ class RolloutWorker:
 
     def __init__(self, env_id: str, policy: str, handle_family: Optional[str] = None, object_cells: bool = False,
                  sampled_actions: bool = False, stall: Optional[StallStop] = None, shadow_stall: bool = False,
-                 num_keypoints: int = 1, action_log: Optional[str] = None, decoder_norm: bool = True):
+                 num_keypoints: int = 1, action_log: Optional[str] = None, decoder_norm: bool = True, ik_retry: bool = False):
         from stable_baselines3 import PPO
 
         from tac_maniskill.reinforce.keypoint_net import KeypointNet
         from tac_maniskill.reinforce.learned_provider import LearnedKeypoints
         from tac_maniskill.tasks import task
 
-        self.env_id, self.handle_family, self.action_log = env_id, handle_family, action_log
+        self.env_id, self.handle_family, self.action_log, self.ik_retry = env_id, handle_family, action_log, ik_retry
         self.sampled_actions, self.stall, self.shadow_stall = sampled_actions, stall, shadow_stall
         self.policy = PPO.load(policy, device="cpu")
         self.net = KeypointNet(num_keypoints=num_keypoints, decoder_norm=decoder_norm)
@@ -218,7 +218,7 @@ class RolloutWorker:
 
         def make(action_log=None):
             return make_policy_env(self.env_id, "tac_keypoints_axes", split=split, variation=variation, keypoints=self.provider,
-                                   handle_family=self.handle_family, action_log=action_log)
+                                   handle_family=self.handle_family, action_log=action_log, ik_retry=self.ik_retry)
 
         if split == "train" and variation is None:  # kept: it reuses its scene for several resets
             if self._train_env is None:

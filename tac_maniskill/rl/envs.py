@@ -178,7 +178,7 @@ def _tac_env(env: gym.Env, env_id: str, method: str, keypoints: Any, priority_le
 def env_default_kwargs(env_id: str, **kwargs):
     """Make ``gym.make(env_id)`` default to ``kwargs`` (in this process, while the block runs):
     how the policy envs, which set only the door's ``handle_family``, get another variation
-    group of the button or the block, or the tasks' ``ik_retry``."""
+    group of the button or the block."""
     spec = gym.spec(env_id)
     saved = dict(spec.kwargs)
     spec.kwargs.update(kwargs)
@@ -202,14 +202,18 @@ def make_policy_env(
     reward_mode: str = "dense",
     action_log: str | None = None,
     variation_pool: tuple[int, ...] | None = None,
+    ik_retry: bool = False,
 ) -> gym.Env:
     """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method
     (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`; ``action_log``: an ``.npz``
     path that receives the simulator-level actions when the env is closed, :class:`ActionLog`;
-    ``variation_pool``: the split's indices a reset draws from, the task env's ``variation_pool``)."""
+    ``variation_pool``: the split's indices a reset draws from, the task env's ``variation_pool``;
+    ``ik_retry``: the task's, a step the arm's CPU IK cannot solve sent smaller, :mod:`tac_maniskill.envs.ik_retry`)."""
     kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode)
     if variation_pool:
         kwargs["variation_pool"] = tuple(variation_pool)
+    if ik_retry:
+        kwargs["ik_retry"] = True
     if variation is None:
         kwargs["reconfiguration_freq"] = TRAIN_RECONFIGURE_EVERY
     env = gym.make(env_id, **kwargs)

@@ -85,14 +85,14 @@ class EvalEnvs:
 def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_variation: int = 1, seed: int = 0,
                     deterministic: bool = True, keypoints: Any = "ground_truth", handle_family: str | None = None,
                     video_path=None, progress: bool = False, priority_levels: int | None = None,
-                    envs: EvalEnvs | None = None, split: str = "test", traces: list | None = None) -> dict:
+                    envs: EvalEnvs | None = None, split: str = "test", traces: list | None = None, ik_retry: bool = False) -> dict:
     """Success on held-out test variations: ``{"success_rate", "results": [{variation, episode, success, steps, return,
     best}]}`` (``best``: the episode's best progress measures; a failure at a fixed point also
     ``still_from``, :func:`run_policy_episode`).
     ``envs``: keep the envs there for the next call (default: build each and close it after its episode).
     ``split="train"``: the same on training variations (e.g. to see which of them a policy fails).
     ``traces``: a list that gets ``{variation, episode, success, steps: [...]}`` per episode, the
-    per-step records of :func:`run_policy_episode`."""
+    per-step records of :func:`run_policy_episode`. ``ik_retry``: the tasks' (:func:`make_policy_env`)."""
     import imageio
     from tqdm import tqdm
 
@@ -102,7 +102,7 @@ def evaluate_policy(model, env_id: str, method: str, variations, episodes_per_va
     for k, (v, e) in enumerate(tqdm(items, desc=f"eval {env_id} {method}", disable=not progress)):
         record = video_path is not None and k == 0
         kwargs = dict(env_id=env_id, method=method, split=split, variation=v, keypoints=keypoints, priority_levels=priority_levels,
-                      render_mode="rgb_array" if record else None, handle_family=handle_family)
+                      render_mode="rgb_array" if record else None, handle_family=handle_family, ik_retry=ik_retry)
         env = envs.get(**kwargs) if envs is not None and not record else make_policy_env(**kwargs)
         steps: list | None = [] if traces is not None else None
         r = run_policy_episode(env, model, seed + 1000 * e + v, deterministic,
