@@ -10,6 +10,7 @@
 #                                                          #   policy (the rest), runs under runs/reinforce_frozen_block_mixed
 #   bash benchmark/reinforce_keypoints.sh door_config_a    # new handle families, the three-family
 #   bash benchmark/reinforce_keypoints.sh door_config_b    #   jitter clone of the two-level robust plan, sampled actions
+#   bash benchmark/reinforce_keypoints.sh door_config_a_ik_retry   # config_a with the tasks' ik_retry while training
 #
 # Every run is --resume: re-running after an interruption continues the unfinished run from its
 # last iteration and skips finished ones. Then:
@@ -36,8 +37,11 @@ case $case in
   door_config_a|door_config_b)
     task=(--env-id TAC-DoorOpen-v1 --handle-family "${case#door_}" --sampled-actions
           --policy assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip) ;;
+  door_config_a_ik_retry)  # the same with the tasks' ik_retry in training (runs ...-ik_retry/seed<k>)
+    task=(--env-id TAC-DoorOpen-v1 --handle-family config_a --sampled-actions --ik-retry
+          --policy assets/policies/TAC-DoorOpen-v1_tac_keypoints_axes_single_jitter_abc_robust2L.zip) ;;
   *)
-    echo "unknown case $case: allowed block, block_mixed, door_config_a, door_config_b" >&2; exit 2 ;;
+    echo "unknown case $case: allowed block, block_mixed, door_config_a, door_config_b, door_config_a_ik_retry" >&2; exit 2 ;;
 esac
 
 # the seeds move forward together, 50 iterations at a time (--stop-at; the door 10), so that a

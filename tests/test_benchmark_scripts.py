@@ -39,7 +39,7 @@ def test_the_ppo_grid_lanes_split_the_grid_and_parse(lane):
     assert len(every) == 3 * (2 * 5 + 2 * 3)  # 3 tasks; TAC (Manual), Keypoints+Axes 5 seeds, EE-space, Keypoints 3
 
 
-@pytest.mark.parametrize("case", ["block", "block_mixed", "door_config_a", "door_config_b"])
+@pytest.mark.parametrize("case", ["block", "block_mixed", "door_config_a", "door_config_b", "door_config_a_ik_retry"])
 def test_the_reinforce_lanes_parse_and_name_shipped_policies(case):
     runs = commands("reinforce_keypoints.sh", case)
     assert runs and all(c[0] == "baselines/train_keypoints_reinforce.py" for c in runs)
@@ -49,7 +49,8 @@ def test_the_reinforce_lanes_parse_and_name_shipped_policies(case):
     assert {a.seed for a in parsed} == {0, 1, 2} and all(a.resume and a.object_cells and a.iterations == 1200 for a in parsed)
     assert all((ROOT / a.policy).is_file() for a in parsed)
     if case.startswith("door"):
-        assert {a.handle_family for a in parsed} == {case.removeprefix("door_")} and all(a.sampled_actions for a in parsed)
+        assert {a.handle_family for a in parsed} == {case.removeprefix("door_").removesuffix("_ik_retry")} and all(a.sampled_actions for a in parsed)
+    assert all(a.ik_retry == case.endswith("_ik_retry") for a in parsed)
     # each frozen policy's runs have a folder of their own (the run's name does not say the policy)
     assert {str(a.run_dir) for a in parsed} == {"runs/reinforce_frozen_block_mixed" if case == "block_mixed" else "runs/reinforce_frozen"}
     if case == "block_mixed":
