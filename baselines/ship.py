@@ -162,6 +162,7 @@ def ship_keypoint_net(run: Path, policy: Path, resume_point: bool = False, episo
     ck, record = _keypoint_net_source(run, resume_point, iteration)
     ck["net"] = {k: v.half() for k, v in ck["net"].items()}
     ck["policy"] = str(policy)
+    ik_retry = ik_retry or bool(ck.get("ik_retry", False))  # a ψθ trained with the retry goes with it
     if ik_retry:
         ck["ik_retry"] = True
     name = ck["env_id"] + (f"-{ck['handle_family']}" if ck.get("handle_family") else "")
