@@ -59,8 +59,7 @@ class KeypointNet:
     variations: int = 15
     """--resume-point: the held-out variations evaluated (the first N of the test split)"""
     ik_retry: bool = False
-    """the shipped ψθ goes with the tasks' ik_retry (a step the arm's CPU IK cannot solve is sent smaller):
-    stored in the checkpoint, so evaluate_keypoints.py evaluates it that way unless told otherwise"""
+    """the shipped ψθ goes with the tasks' ik_retry (a failed IK step sent smaller), stored in it for evaluate_keypoints.py"""
 
 
 @dataclass
