@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import torch
 
-from tac_maniskill.envs.ee_pose_cache import CachedEEPoseController, switch_class
+from tac_maniskill.envs.ee_pose_cache import CachedEEPoseController, _switch
 
 __all__ = ["IK_RETRY_SCALES", "IKRetryEEPoseController", "retry_failed_ik"]
 
@@ -70,6 +70,4 @@ def retry_failed_ik(agent) -> bool:
     whose IK does not fail)."""
     if agent.scene.gpu_sim_enabled:
         return False
-    controller = agent.controller
-    return switch_class(controller.controllers.values() if hasattr(controller, "controllers") else [controller],
-                        CachedEEPoseController, IKRetryEEPoseController)
+    return _switch(agent, CachedEEPoseController, IKRetryEEPoseController)
