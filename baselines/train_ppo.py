@@ -74,7 +74,7 @@ DEFAULT_EVALS_PER_RUN = 10
 DEFAULT_MIN_EVAL_EVERY = 25_000
 #: Settings of a run that --resume must not change (a run folder holds one configuration).
 RESUME_FIXED = ("method", "rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef", "learning_rate", "keypoints",
-                "priority_levels", "handle_families", "train_variations")
+                "priority_levels", "handle_families", "train_variations", "handle_reward_radius")
 #: Fields whose default is the task's preset: left out (None) when an Args is made, they are
 #: filled in from the registry (a config.json written before that holds None for them, too).
 TASK_PRESET_FIELDS = ("total_steps", "priority_levels", "ent_coef", "learning_rate")
@@ -109,6 +109,8 @@ class Args:
     """door: env process i trains on handle family i mod n, evaluations run on each (unset: the default family)"""
     train_variations: tuple[int, ...] = ()
     """training-split indices the training envs draw from (unset: all); an index given k times is drawn k times as often"""
+    handle_reward_radius: Optional[float] = None
+    """door: pay the handle term's turns down only with the TCP this close to the lever's middle, m (unset: the paper's reward)"""
     priority_levels: int = None  # type: ignore[assignment]
     """TAC methods: controllers composed per step (preset: the task's)"""
     ent_coef: float = None  # type: ignore[assignment]
@@ -221,6 +223,9 @@ def _validate(args: Args) -> int:
         raise ValueError(f"--handle-families {list(args.handle_families)}: needs CPU env processes, --num-envs a multiple of "
                          f"{len(args.handle_families)} (one process per family or more), not {args.num_envs} on {args.sim_backend}")
     check_variation_indices(args.env_id, "train", args.handle_families, args.train_variations, "--train-variations")
+    if args.handle_reward_radius is not None and (args.env_id != "TAC-DoorOpen-v1" or not args.handle_reward_radius > 0):
+        raise ValueError(f"--handle-reward-radius {args.handle_reward_radius}: allowed for TAC-DoorOpen-v1 only, a distance "
+                         f"in metres > 0 (this run: {args.env_id})")
     if args.priority_levels < 1:
         raise ValueError(f"priority_levels={args.priority_levels} must be >= 1")
     if args.num_envs < 1:
@@ -494,6 +499,8 @@ def _train_locked(args: Args, total: int) -> Path:
     hp = PAPER_PPO[args.env_id]
     env_kwargs = dict(env_id=args.env_id, method=args.method, split="train", keypoints=args.keypoints, hold_steps=HOLD_STEPS,
                       priority_levels=args.priority_levels)
+    if args.handle_reward_radius is not None:
+        env_kwargs["handle_reward_radius"] = args.handle_reward_radius
     if args.record_actions is not None:
         env_kwargs["action_log"] = str(args.record_actions)
     if args.train_variations:

@@ -290,6 +290,51 @@ def test_door_opens_with_handle_past_70_degrees_and_stays_unlatched():
     env.close()
 
 
+def _handle_term_down_and_back(radius):
+    """Sum of the handle term while the lever is driven down to 1 rad, then while its spring takes
+    it back, the arm at rest (its TCP 9–20 cm from the lever's middle)."""
+    env = make("TAC-DoorOpen-v1", reward_mode="dense", split="test", variation=0, handle_reward_radius=radius)
+    env.reset(seed=0)
+    u = env.unwrapped
+    _, spindle = u.door.active_joints
+    spindle.set_drive_properties(stiffness=50.0, damping=1.0)
+    spindle.set_drive_target(torch.tensor([1.0]))
+    down = sum(env.step(torch.zeros(7))[4]["reward_handle"].item() for _ in range(15))
+    turned, reach = u.handle_angle().item(), u._measures()["tcp_to_handle"].item()
+    spindle.set_drive_properties(stiffness=0.5, damping=0.02)
+    spindle.set_drive_target(torch.tensor([0.0]))
+    back = sum(env.step(torch.zeros(7))[4]["reward_handle"].item() for _ in range(60))
+    env.close()
+    return down, back, turned, reach
+
+
+def test_handle_reward_radius_pays_turns_down_only_with_the_hand_on_the_lever():
+    down, back, turned, reach = _handle_term_down_and_back(None)  # the paper's term: every turn counts
+    assert turned == pytest.approx(1.0, abs=0.05) and reach > 0.08
+    assert down == pytest.approx(10.0 * turned, rel=0.05) and back < -0.8 * down
+    far = _handle_term_down_and_back(0.05)  # the hand is farther than 5 cm: the turn down earns nothing ...
+    assert far[0] == 0.0
+    assert far[1] == pytest.approx(back, rel=1e-3)  # ... and the spring-back costs as before
+    near = _handle_term_down_and_back(1.0)  # within 1 m: as the paper's
+    assert near[0] == pytest.approx(down, rel=1e-3) and near[1] == pytest.approx(back, rel=1e-3)
+
+
+def test_policy_envs_pass_the_handle_reward_radius_to_the_door_only():
+    from tac_maniskill.rl.envs import make_policy_env
+
+    env = make_policy_env("TAC-DoorOpen-v1", "tac_manual", split="test", variation=0, handle_reward_radius=0.08)
+    assert env.unwrapped.handle_reward_radius == 0.08
+    env.close()
+    with pytest.raises(ValueError, match="handle_reward_radius=0.08 is only for TAC-DoorOpen-v1, not TAC-BlockTumble-v1"):
+        make_policy_env("TAC-BlockTumble-v1", "tac_manual", handle_reward_radius=0.08)
+
+
+@pytest.mark.parametrize("radius", [0.0, -0.05, float("inf"), True, "0.08"])
+def test_handle_reward_radius_refuses_what_is_not_a_distance(radius):
+    with pytest.raises(ValueError, match="handle_reward_radius=.*allowed None or a distance in metres > 0"):
+        make("TAC-DoorOpen-v1", handle_reward_radius=radius)
+
+
 def test_handle_below_release_keeps_door_shut():
     env, u, spindle = _door_with_opening_torque()
     spindle.set_drive_properties(stiffness=50.0, damping=1.0)

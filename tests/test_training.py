@@ -57,6 +57,10 @@ def test_bad_inputs(tmp_path):
         train_ppo.main(small_args(tmp_path, exp_name="tac_manual"))
     with pytest.raises(ValueError, match="give one"):
         train_ppo.main(small_args(tmp_path, exp_name="a", tag="b"))
+    with pytest.raises(ValueError, match="--handle-reward-radius 0.08: allowed for TAC-DoorOpen-v1 only"):
+        train_ppo.main(small_args(tmp_path, handle_reward_radius=0.08))
+    with pytest.raises(ValueError, match="--handle-reward-radius 0.0: allowed for TAC-DoorOpen-v1 only, a distance"):
+        train_ppo.main(small_args(tmp_path, env_id="TAC-DoorOpen-v1", handle_reward_radius=0.0))
     assert not any(tmp_path.rglob("state.json"))  # nothing written for a bad name
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="needs a CUDA GPU"):
@@ -295,12 +299,14 @@ def test_resume_accepts_the_config_it_wrote_before_and_refuses_a_changed_setting
 
     saved = {"env_id": "TAC-BlockTumble-v1", "method": "tac_manual", "seed": 0, "total_steps": 500000, "keypoints": "descriptor",
              "priority_levels": None, "ent_coef": None, "learning_rate": None, "rollout_envs": 20, "minibatch_size": None,
-             "reward_norm": True, "obs_norm": "running", "tag": None, "update": {"samples": 2400, "minibatch": 80}}
+             "reward_norm": True, "obs_norm": "running", "tag": None, "handle_reward_radius": None,
+             "update": {"samples": 2400, "minibatch": 80}}
     (tmp_path / "config.json").write_text(json.dumps(saved))
     grid = train_ppo.cli(["--env-id", "TAC-BlockTumble-v1", "--method", "tac_manual", "--seed", "0", "--num-envs", "1",
                           "--checkpoint-every", "10000", "--resume"])
     train_ppo._check_resume_config(grid, tmp_path, Venv())  # the from-scratch grid's command resumes its runs
-    for key, value in (("obs_norm", "none"), ("ent_coef", 0.0), ("priority_levels", 1), ("method", "tac_keypoints")):
+    for key, value in (("obs_norm", "none"), ("ent_coef", 0.0), ("priority_levels", 1), ("method", "tac_keypoints"),
+                       ("handle_reward_radius", 0.08)):
         venv = Venv()
         with pytest.raises(ValueError, match=rf"--resume of .*: it was run with {key}=.*give the new setting its own --exp-name"):
             train_ppo._check_resume_config(dataclasses.replace(grid, **{key: value}), tmp_path, venv)

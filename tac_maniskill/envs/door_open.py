@@ -21,6 +21,12 @@ grasping arm can pull it past ``LATCH_ENGAGE`` within one step), with batched
 with d the TCP–handle-middle distance (m), θ the handle angle and φ the door angle (rad). The
 paper writes the force penalty as a constant 0.01; here it is paid on steps where the EE
 contact force exceeds ``FORCE_PENALTY_THRESHOLD`` (hitting the door or frame).
+
+``handle_reward_radius`` (m, default None: the paper's reward above): the handle term pays a
+turn *down* only while the TCP is within this distance of the lever's middle, and charges every
+turn back up wherever the hand is. Any arm link that sweeps over the lever turns it; with this
+set, a turn made away from the hand earns nothing and its spring-back still costs, so holding
+the lever down pays only when the hand is on it (a turn down and back nets at most zero).
 """
 
 from __future__ import annotations
@@ -68,12 +74,19 @@ class DoorOpenEnv(TACBaseEnv):
     HUMAN_CAMERA_EYE = (-0.45, -0.75, 0.75)
     HUMAN_CAMERA_TARGET = (0.1, 0.0, 0.3)
 
-    def __init__(self, *args, handle_family: str = "simple", **kwargs):
+    def __init__(self, *args, handle_family: str = "simple", handle_reward_radius: float | None = None, **kwargs):
         """``handle_family``: the variation group, "simple" (cuboid and cylinder handles, the
         default), "complex" (cranked, curved, knob), "config_a", "config_b" or "varied" (every
         family but config_b, with drawn sections, bends, cranks, knobs, paddles and backings). None is refused:
         variations are drawn within one family, never across them (leave the argument out for
-        the default)."""
+        the default). ``handle_reward_radius``: see the module docstring (m; None, the default,
+        pays the paper's handle term)."""
+        if handle_reward_radius is not None and not (
+            isinstance(handle_reward_radius, (int, float)) and not isinstance(handle_reward_radius, bool)
+            and 0.0 < float(handle_reward_radius) < float("inf")
+        ):
+            raise ValueError(f"handle_reward_radius={handle_reward_radius!r}: allowed None or a distance in metres > 0")
+        self.handle_reward_radius = None if handle_reward_radius is None else float(handle_reward_radius)
         if handle_family is None:
             raise ValueError(
                 f"handle_family=None is not a handle family; allowed {list(TASK_GROUPS['door_open'])} "
@@ -194,9 +207,12 @@ class DoorOpenEnv(TACBaseEnv):
         return m["door_angle"] > SUCCESS_ANGLE
 
     def _reward_terms(self, prev, cur, success):
+        turn = cur["handle_angle"] - prev["handle_angle"]
+        if self.handle_reward_radius is not None:  # a turn down counts only with the hand on the lever
+            turn = torch.where((turn > 0) & (cur["tcp_to_handle"] > self.handle_reward_radius), torch.zeros_like(turn), turn)
         return {
             "distance": 10.0 * (prev["tcp_to_handle"] - cur["tcp_to_handle"]),
-            "handle": 10.0 * (cur["handle_angle"] - prev["handle_angle"]),
+            "handle": 10.0 * turn,
             "door": 100.0 * (cur["door_angle"] - prev["door_angle"]),
             "success": 100.0 * success.float(),
             "time": torch.full_like(cur["door_angle"], -0.1),

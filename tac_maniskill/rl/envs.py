@@ -165,6 +165,14 @@ def _task_kwargs(env_id: str, method: str, split: str, variation: int | None, ho
     return kwargs
 
 
+def _set_handle_reward_radius(kwargs: dict[str, Any], env_id: str, radius: float | None) -> None:
+    if radius is None:
+        return
+    if env_id != "TAC-DoorOpen-v1":
+        raise ValueError(f"handle_reward_radius={radius!r} is only for TAC-DoorOpen-v1, not {env_id}")
+    kwargs["handle_reward_radius"] = radius
+
+
 def _tac_env(env: gym.Env, env_id: str, method: str, keypoints: Any, priority_levels: int | None, hold_steps: int):
     """A TAC method's TACWrapper over ``env`` (tac_manual: ground-truth keypoints)."""
     from tac_maniskill.wrapper import TACWrapper
@@ -203,13 +211,16 @@ def make_policy_env(
     action_log: str | None = None,
     variation_pool: tuple[int, ...] | None = None,
     ik_retry: bool = False,
+    handle_reward_radius: float | None = None,
 ) -> gym.Env:
     """A single (CPU, numpy, unbatched) env as SB3 expects it, for one method
     (``priority_levels`` None: the task's :data:`PRIORITY_LEVELS`; ``action_log``: an ``.npz``
     path that receives the simulator-level actions when the env is closed, :class:`ActionLog`;
     ``variation_pool``: the split's indices a reset draws from, the task env's ``variation_pool``;
-    ``ik_retry``: the task's, a step the arm's CPU IK cannot solve sent smaller, :mod:`tac_maniskill.envs.ik_retry`)."""
+    ``ik_retry``: the task's, a step the arm's CPU IK cannot solve sent smaller, :mod:`tac_maniskill.envs.ik_retry`;
+    ``handle_reward_radius``: the door's, m, :mod:`tac_maniskill.envs.door_open`)."""
     kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode)
+    _set_handle_reward_radius(kwargs, env_id, handle_reward_radius)
     if variation_pool:
         kwargs["variation_pool"] = tuple(variation_pool)
     if ik_retry:
@@ -242,6 +253,7 @@ def make_batched_vec_env(
     priority_levels: int | None = None,
     reward_mode: str = "dense",
     variation_pool: tuple[int, ...] | None = None,
+    handle_reward_radius: float | None = None,
 ):
     """``num_envs`` envs simulated in one batched ManiSkill env (GPU simulation) as an SB3
     VecEnv (:class:`tac_maniskill.rl.vec_env.BatchedVecEnv`), for one method: the batched counterpart of
@@ -259,6 +271,7 @@ def make_batched_vec_env(
     if num_envs < 1 or (sim_backend == "physx_cpu" and num_envs != 1):
         raise ValueError(f"num_envs={num_envs}: allowed >= 1 with physx_cuda, 1 with physx_cpu (use make_policy_env processes on a CPU)")
     kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
+    _set_handle_reward_radius(kwargs, env_id, handle_reward_radius)
     if variation_pool:
         kwargs["variation_pool"] = tuple(variation_pool)
     env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
