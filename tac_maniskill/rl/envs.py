@@ -145,7 +145,7 @@ def replay_action_log(env_id: str, method: str, path, handle_family: str | None 
 
 
 def _task_kwargs(env_id: str, method: str, split: str, variation: int | None, hold_steps: int, render_mode: str | None,
-                 handle_family: str | None, reward_mode: str) -> dict[str, Any]:
+                 handle_family: str | None, reward_mode: str, handle_reward_radius: float | None = None) -> dict[str, Any]:
     """gym.make kwargs of a task env as every method's policy env uses it."""
     check_env_id(env_id)
     check_method(method)
@@ -162,15 +162,11 @@ def _task_kwargs(env_id: str, method: str, split: str, variation: int | None, ho
         if env_id != "TAC-DoorOpen-v1":
             raise ValueError(f"handle_family is only for TAC-DoorOpen-v1, not {env_id}")
         kwargs["handle_family"] = handle_family
+    if handle_reward_radius is not None:
+        if env_id != "TAC-DoorOpen-v1":
+            raise ValueError(f"handle_reward_radius={handle_reward_radius!r} is only for TAC-DoorOpen-v1, not {env_id}")
+        kwargs["handle_reward_radius"] = handle_reward_radius
     return kwargs
-
-
-def _set_handle_reward_radius(kwargs: dict[str, Any], env_id: str, radius: float | None) -> None:
-    if radius is None:
-        return
-    if env_id != "TAC-DoorOpen-v1":
-        raise ValueError(f"handle_reward_radius={radius!r} is only for TAC-DoorOpen-v1, not {env_id}")
-    kwargs["handle_reward_radius"] = radius
 
 
 def _tac_env(env: gym.Env, env_id: str, method: str, keypoints: Any, priority_levels: int | None, hold_steps: int):
@@ -219,8 +215,7 @@ def make_policy_env(
     ``variation_pool``: the split's indices a reset draws from, the task env's ``variation_pool``;
     ``ik_retry``: the task's, a step the arm's CPU IK cannot solve sent smaller, :mod:`tac_maniskill.envs.ik_retry`;
     ``handle_reward_radius``: the door's, m, :mod:`tac_maniskill.envs.door_open`)."""
-    kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode)
-    _set_handle_reward_radius(kwargs, env_id, handle_reward_radius)
+    kwargs = _task_kwargs(env_id, method, split, variation, hold_steps, render_mode, handle_family, reward_mode, handle_reward_radius)
     if variation_pool:
         kwargs["variation_pool"] = tuple(variation_pool)
     if ik_retry:
@@ -270,8 +265,7 @@ def make_batched_vec_env(
         raise ValueError(f"sim_backend={sim_backend!r}; allowed {list(SIM_BACKENDS)}")
     if num_envs < 1 or (sim_backend == "physx_cpu" and num_envs != 1):
         raise ValueError(f"num_envs={num_envs}: allowed >= 1 with physx_cuda, 1 with physx_cpu (use make_policy_env processes on a CPU)")
-    kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode)
-    _set_handle_reward_radius(kwargs, env_id, handle_reward_radius)
+    kwargs = _task_kwargs(env_id, method, split, None, hold_steps, None, None, reward_mode, handle_reward_radius)
     if variation_pool:
         kwargs["variation_pool"] = tuple(variation_pool)
     env = gym.make(env_id, num_envs=num_envs, sim_backend=sim_backend, reconfiguration_freq=0, **kwargs)
