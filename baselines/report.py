@@ -42,7 +42,7 @@ PAPER = {env_id: dict(t.paper) for env_id, t in REGISTRY.items()}
 #: The settings a group of runs is one configuration of (``init_from`` and ``demos``: whether
 #: the run had them; their files differ by seed).
 GROUP_SETTINGS = ("method", "keypoints", "priority_levels", "rollout_envs", "minibatch_size", "reward_norm", "obs_norm", "ent_coef",
-                  "learning_rate", "init_from", "demos", "demo_coef", "demo_decay")
+                  "learning_rate", "handle_reward_radius", "init_from", "demos", "demo_coef", "demo_decay")
 #: Settings a PPO run from a clone may change and still be a "from a scripted-plan clone" cell
 #: of its method in the headline table.
 CLONE_SETTINGS = {"init_from", "demos", "demo_coef", "demo_decay", "ent_coef", "learning_rate", "rollout_envs", "obs_norm", "reward_norm"}
@@ -332,7 +332,8 @@ def table(summary: dict, random: dict | None = None, threshold: float = 0.8) -> 
     lines = ["PPO from scratch (rows named by a method: train_ppo's defaults, the paper's update; the others are named by their "
              "train_ppo --exp-name, their settings in summary.json; `<method>_minibatch4` / `_minibatch6`: the earlier per-process "
              "update of 120 / 240 samples in minibatches of 4 / 6; `<method>_slipping_latch`: the door's earlier latch, which a hard "
-             "pull slipped, docs/experiments.md):", ""] + header
+             "pull slipped; `<method>_handle_r0.08`: the door's handle term paid only with the TCP within 8 cm of the lever, "
+             "docs/experiments.md):", ""] + header
     from_clone: list[str] = []
     for env_id in ENV_IDS:
         learned = _learned(summary.get(env_id, {}))

@@ -39,6 +39,21 @@ def test_the_ppo_grid_lanes_split_the_grid_and_parse(lane):
     assert len(every) == 3 * (2 * 5 + 2 * 3)  # 3 tasks; TAC (Manual), Keypoints+Axes 5 seeds, EE-space, Keypoints 3
 
 
+def test_the_door_handle_radius_lanes_split_the_door_grid_and_name_their_runs():
+    lanes = [[train_ppo.cli(c[1:]) for c in commands("ppo_door_handle_radius.sh", lane)] for lane in ("a", "b")]
+    runs = [(a.method, a.seed) for lane in lanes for a in lane]
+    assert len(runs) == len(set(runs)) == 2 * 5 + 2 * 3  # TAC (Manual), Keypoints+Axes 5 seeds, EE-space, Keypoints 3
+    every = [a for lane in lanes for a in lane]
+    assert all(a.env_id == "TAC-DoorOpen-v1" and a.resume and a.num_envs == 1 and a.handle_reward_radius == 0.08 for a in every)
+    assert all(a.exp_name == f"{a.method}_handle_r0.08" for a in every)
+    # the radius is the only change against the from-scratch grid's door runs
+    grid = {(a.method, a.seed): a for a in map(train_ppo.cli, (c[1:] for lane in "ab" for c in commands("ppo_from_scratch.sh", lane)))
+            if a.env_id == "TAC-DoorOpen-v1"}
+    assert set(grid) == set(runs)
+    for a in every:
+        assert {k: v for k, v in vars(a).items() if getattr(grid[a.method, a.seed], k) != v} == {"handle_reward_radius": 0.08, "exp_name": a.exp_name}
+
+
 @pytest.mark.parametrize("case", ["block", "block_mixed", "door_config_a", "door_config_b", "door_config_a_ik_retry"])
 def test_the_reinforce_lanes_parse_and_name_shipped_policies(case):
     runs = commands("reinforce_keypoints.sh", case)

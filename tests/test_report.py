@@ -155,6 +155,22 @@ def test_a_group_is_one_configuration_and_one_run_per_name_and_seed(tmp_path):
         _report(tmp_path, runs, run_dir=[runs, other])
 
 
+def test_the_door_handle_reward_radius_is_a_setting_of_its_group(tmp_path):
+    runs = tmp_path / "runs"
+    door = "TAC-DoorOpen-v1"
+    _finished_runs(runs, {"tac_keypoints_axes": 0.0, "tac_keypoints_axes_handle_r0.08": (0.9, {"method": "tac_keypoints_axes",
+                                                                                               "handle_reward_radius": 0.08})}, env_id=door)
+    summary = _report(tmp_path, runs)[door]
+    assert summary["tac_keypoints_axes_handle_r0.08"]["settings"] == {"handle_reward_radius": 0.08}
+    assert summary["tac_keypoints_axes"]["mean"] == 0.0  # the paper's reward keeps the method's row
+    assert "| TAC-DoorOpen-v1 | tac_keypoints_axes_handle_r0.08 | 0.900 (0.000) |" in (tmp_path / "out" / "table.md").read_text()
+    _finished_runs(runs, {"tac_keypoints_axes_handle_r0.08": (0.8, {"method": "tac_keypoints_axes", "handle_reward_radius": 0.05})},
+                   seed=1, env_id=door)
+    with pytest.raises(ValueError, match=r"holds runs of two configurations: handle_reward_radius=0.08 in .*seed0, "
+                                         r"handle_reward_radius=0.05 in .*seed1"):
+        _report(tmp_path, runs)
+
+
 def test_committed_copies_need_their_config(tmp_path):
     runs = tmp_path / "runs"
     _finished_runs(runs, {"tac_manual": 0.5})
