@@ -50,5 +50,8 @@ def test_shipped_policies_load(path):
 
     model = PPO.load(path, device="cpu")
     meta = checkpoint_metadata(path)
-    assert meta["method"] == "tac_keypoints_axes" and path.name.startswith(meta["env_id"])
+    from tac_maniskill.rl.envs import METHODS
+
+    assert meta["method"] in METHODS
+    assert path.name.startswith(f"{meta['env_id']}_{meta['method']}")
     assert model.observation_space.shape[0] > 0
