@@ -384,8 +384,8 @@ def is_clone_ppo(s: dict) -> bool:
 
 def headline_table(summary: dict, threshold: float = 0.8) -> str:
     """One row per task and method: PPO from scratch with train_ppo's defaults (greedy /
-    sampled, seeds, steps to ``threshold``; beside it the door's runs with only
-    ``handle_reward_radius`` set), the random policy on the same variations, the
+    sampled, seeds, steps to ``threshold``; on the door the runs with only
+    ``handle_reward_radius`` set lead, the paper's reward beside them), the random policy on the same variations, the
     earlier per-process-update runs, the best PPO row started from a clone of the scripted plan,
     and the paper's Table I (the README's table)."""
     key = f"steps_to_{threshold:g}"
@@ -415,8 +415,10 @@ def headline_table(summary: dict, threshold: float = 0.8) -> str:
             if not s and slipped:  # the door's runs under its earlier latch, until the current latch has one
                 scratch += f" (earlier latch: {cell(slipped)})"
             gated = next((v for v in own.values() if set(v["settings"]) == {"handle_reward_radius"}), None)
-            if gated:  # the door's handle term paid only with the hand on the lever (docs/experiments.md)
-                scratch += f"; handle term within {gated['settings']['handle_reward_radius']:g} m of the hand: {cell(gated)}"
+            if gated:  # the door's handle term paid only with the hand on the lever, which leads (docs/experiments.md)
+                scratch = (f"hand on the lever ({gated['settings']['handle_reward_radius']:g} m): {cell(gated)}; "
+                           f"paper's reward: {scratch}")
+                eff = f"{_steps((gated.get('sampled') or {}).get(key))} (paper's reward: {eff})"
             cells = [env_id, method, scratch, eff, f"{rnd['mean']:.3f}" if rnd else "–", cell(old), cell(clone),
                      f"{paper[0]} ({paper[1]})" if paper else "–"]
             lines.append("| " + " | ".join(cells) + " |")

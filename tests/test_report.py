@@ -164,8 +164,9 @@ def test_the_door_handle_reward_radius_is_a_setting_of_its_group(tmp_path):
     assert summary["tac_keypoints_axes_handle_r0.08"]["settings"] == {"handle_reward_radius": 0.08}
     assert summary["tac_keypoints_axes"]["mean"] == 0.0  # the paper's reward keeps the method's row
     assert "| TAC-DoorOpen-v1 | tac_keypoints_axes_handle_r0.08 | 0.900 (0.000) |" in (tmp_path / "out" / "table.md").read_text()
-    assert "| TAC-DoorOpen-v1 | tac_keypoints_axes | 0.000 / 0.000 (1); handle term within 0.08 m of the hand: 0.900 / 0.900 (1) |" \
-        in (tmp_path / "out" / "headline.md").read_text()
+    # the hand-gated runs lead the door's cell, the paper's reward beside them, steps to 0.8 alike
+    assert "| TAC-DoorOpen-v1 | tac_keypoints_axes | hand on the lever (0.08 m): 0.900 / 0.900 (1); paper's reward: 0.000 / 0.000 (1) " \
+           "| 50k (paper's reward: not within budget) |" in (tmp_path / "out" / "headline.md").read_text()
     _finished_runs(runs, {"tac_keypoints_axes_handle_r0.08": (0.8, {"method": "tac_keypoints_axes", "handle_reward_radius": 0.05})},
                    seed=1, env_id=door)
     with pytest.raises(ValueError, match=r"holds runs of two configurations: handle_reward_radius=0.08 in .*seed0, "
