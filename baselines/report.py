@@ -382,6 +382,18 @@ def is_clone_ppo(s: dict) -> bool:
     return bool(s["settings"].get("init_from")) and set(s["settings"]) <= CLONE_SETTINGS
 
 
+def from_scratch_groups(rows: dict, method: str) -> tuple[str | None, str | None]:
+    """The names of ``method``'s from-scratch groups among a task's summary rows: the one run
+    with train_ppo's defaults (named by the method), and the one differing only in
+    ``handle_reward_radius`` (the door's hand-gated handle term); None where there is none."""
+    learned = _learned(rows)
+    s = learned.get(method)
+    plain = method if s and not s["settings"].get("init_from") else None
+    gated = next((name for name, v in sorted(learned.items())
+                  if v["method"] == method and name != method and set(v["settings"]) == {"handle_reward_radius"}), None)
+    return plain, gated
+
+
 def headline_table(summary: dict, threshold: float = 0.8) -> str:
     """One row per task and method: PPO from scratch with train_ppo's defaults (greedy /
     sampled, seeds, steps to ``threshold``; on the door the runs with only
@@ -403,8 +415,9 @@ def headline_table(summary: dict, threshold: float = 0.8) -> str:
         rows = summary.get(env_id, {})
         learned = _learned(rows)
         for method in METHODS:
-            s = learned.get(method)
-            s = None if s and s["settings"].get("init_from") else s
+            plain, gated_name = from_scratch_groups(rows, method)
+            s = learned[plain] if plain else None
+            gated = learned[gated_name] if gated_name else None
             own = {name: v for name, v in sorted(learned.items()) if v["method"] == method and v is not s}
             old = next((v for v in own.values() if is_per_process_update(v)), None)
             clone = max((v for v in own.values() if is_clone_ppo(v)), key=lambda v: v["mean"], default=None)
@@ -414,7 +427,6 @@ def headline_table(summary: dict, threshold: float = 0.8) -> str:
             slipped = learned.get(f"{method}_slipping_latch")
             if not s and slipped:  # the door's runs under its earlier latch, until the current latch has one
                 scratch += f" (earlier latch: {cell(slipped)})"
-            gated = next((v for v in own.values() if set(v["settings"]) == {"handle_reward_radius"}), None)
             if gated:  # the door's handle term paid only with the hand on the lever, which leads (docs/experiments.md)
                 scratch = (f"hand on the lever ({gated['settings']['handle_reward_radius']:g} m): {cell(gated)}; "
                            f"paper's reward: {scratch}")
@@ -512,6 +524,55 @@ def plot_curves(runs: dict, out: Path, random: dict | None = None) -> list[Path]
     return paths
 
 
+def plot_from_scratch_curves(runs: dict, summary: dict, out: Path, random: dict | None = None) -> list[Path]:
+    """``curves_from_scratch_<env id>.png``: the headline's from-scratch groups only, held-out
+    success vs policy steps with greedy and sampled actions side by side, mean ± std over seeds,
+    one colour per method; on the door the hand-gated handle term solid and the paper's reward
+    dotted; each method's random-policy success dashed in its colour."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    random = random or {}
+    colours = dict(zip(METHODS, plt.get_cmap("tab10").colors))
+    paths = []
+    for env_id, groups in runs.items():
+        fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+        drawn = False
+        for method in METHODS:
+            plain, gated = from_scratch_groups(summary.get(env_id, {}), method)
+            for name, style in ((gated, "-"), (plain, ":" if gated else "-")):
+                if not name or name not in groups:
+                    continue
+                radius = summary[env_id][name]["settings"].get("handle_reward_radius")
+                label = f"{method}, hand on the lever ({radius:g} m)" if radius else f"{method}, paper's reward" if gated else method
+                for ax, key in zip(axes, ("success_rate", "success_rate_sampled")):
+                    steps, mean, std = mean_curve(groups[name].seeds, key)
+                    ax.plot(steps, mean, style, color=colours[method], label=f"{label} ({len(groups[name].seeds)} seeds)")
+                    ax.fill_between(steps, mean - std, mean + std, color=colours[method], alpha=0.15)
+                drawn = True
+        if not drawn:
+            plt.close(fig)
+            continue
+        for method, r in sorted(random.get(env_id, {}).items()):
+            for ax in axes:
+                ax.axhline(r["mean"], ls="--", lw=1, color=colours.get(method, "grey"), alpha=0.7,
+                           label=f"random {method}" if ax is axes[0] else None)
+        for ax, what in zip(axes, ("greedy", "sampled")):
+            ax.set_title(f"{env_id}, from scratch: {what} actions")
+            ax.set_xlabel("policy steps")
+            ax.set_ylim(-0.02, 1.02)
+        axes[0].set_ylabel("success on 15 held-out variations")
+        fig.tight_layout()
+        fig.legend(*axes[0].get_legend_handles_labels(), fontsize=7, loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=3)
+        path = out / f"curves_from_scratch_{env_id}.png"
+        fig.savefig(path, dpi=130, bbox_inches="tight")
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
 def main(args: Args) -> dict:
     run_dirs = [args.run_dir] if isinstance(args.run_dir, Path) else list(args.run_dir)
     runs = load_runs(run_dirs, args.out, args.sampled_dir, args.keep_committed)
@@ -533,6 +594,7 @@ def main(args: Args) -> dict:
     (args.out / "table.md").write_text(text)
     (args.out / "headline.md").write_text(headline_table(summary, args.threshold))
     plot_curves(runs, args.out, random)
+    plot_from_scratch_curves(runs, summary, args.out, random)
     progress = progress_table(unfinished_runs(run_dirs))
     (args.out / "in_progress.md").write_text(progress)
     print(text + "\n" + progress)

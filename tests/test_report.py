@@ -78,6 +78,9 @@ def test_headline_table_puts_each_method_beside_its_floor_and_earlier_runs(tmp_p
     text = (tmp_path / "out" / "headline.md").read_text()
     assert "| TAC-BlockTumble-v1 | tac_manual | 0.600 / 0.600 (1) | not within budget | 0.200 | 0.400 / 0.400 (1) | – | 0.96 (0.03) |" in text
     assert "| TAC-BlockTumble-v1 | tac_keypoints_axes | no finished run | – | – | – | 0.950 / 0.950 (1) | 0.932 (0.04) |" in text
+    block = json.loads((tmp_path / "out" / "summary.json").read_text())["TAC-BlockTumble-v1"]
+    assert report.from_scratch_groups(block, "tac_keypoints_axes") == (None, None)  # a clone's PPO is not from scratch
+    assert report.from_scratch_groups(block, "tac_manual") == ("tac_manual", None)
     assert len(text.strip().splitlines()) == 2 + 12  # header, rule, 3 tasks x 4 methods
 
 
@@ -167,6 +170,9 @@ def test_the_door_handle_reward_radius_is_a_setting_of_its_group(tmp_path):
     # the hand-gated runs lead the door's cell, the paper's reward beside them, steps to 0.8 alike
     assert "| TAC-DoorOpen-v1 | tac_keypoints_axes | hand on the lever (0.08 m): 0.900 / 0.900 (1); paper's reward: 0.000 / 0.000 (1) " \
            "| 50k (paper's reward: not within budget) |" in (tmp_path / "out" / "headline.md").read_text()
+    assert report.from_scratch_groups(summary, "tac_keypoints_axes") == ("tac_keypoints_axes", "tac_keypoints_axes_handle_r0.08")
+    assert report.from_scratch_groups(summary, "tac_manual") == (None, None)
+    assert (tmp_path / "out" / "curves_from_scratch_TAC-DoorOpen-v1.png").stat().st_size > 1000
     _finished_runs(runs, {"tac_keypoints_axes_handle_r0.08": (0.8, {"method": "tac_keypoints_axes", "handle_reward_radius": 0.05})},
                    seed=1, env_id=door)
     with pytest.raises(ValueError, match=r"holds runs of two configurations: handle_reward_radius=0.08 in .*seed0, "
