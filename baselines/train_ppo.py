@@ -489,6 +489,7 @@ def _train_locked(args: Args, total: int) -> Path:
             print(f"{out} is already finished ({done['timesteps']} steps)")
             return out
 
+    from stable_baselines3.common.utils import configure_logger
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     if args.demos is not None:
@@ -552,6 +553,8 @@ def _train_locked(args: Args, total: int) -> Path:
     remaining = total - model.num_timesteps
     if remaining > 0:
         model.learn(remaining, callback=_callbacks(args, out, state, total, eval_envs, recent), reset_num_timesteps=False, tb_log_name="ppo")
+    else:  # cut off in its final evaluation: no learn() sets the logger up, so set it up for that evaluation
+        model.set_logger(configure_logger(model.verbose, model.tensorboard_log, "ppo", reset_num_timesteps=False))
     save_checkpoint(model, out, state)
     model.save(out / "final.zip")
     if not state["evals"] or state["evals"][-1]["env_steps"] != model.num_timesteps:

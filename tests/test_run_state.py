@@ -76,6 +76,24 @@ def test_train_ppo_corrupt_state_then_resume_from_the_checkpoint(tmp_path):
     assert json.loads((out / "final.json").read_text())["env_steps"] == 360
 
 
+def test_a_run_cut_off_in_its_final_evaluation_resumes_to_finished(tmp_path):
+    """Killed after the budget's last step and final.zip, before the final evaluation was
+    recorded: --resume runs that evaluation (no training left) and marks the run finished."""
+    train_ppo = _load("train_ppo")
+    kw = dict(env_id="TAC-ButtonPress-v1", method="ee_space", total_steps=240, num_envs=1, run_dir=tmp_path,
+              checkpoint_every=120, eval_every=240, eval_variations=1, rollout_envs=1, eval_sampled=False)
+    out = train_ppo.main(train_ppo.Args.for_task(**kw))
+    state_path = out / "state.json"
+    state = json.loads(state_path.read_text())
+    state["finished"], state["evals"] = False, state["evals"][:-1]
+    state_path.write_text(json.dumps(state))
+    (out / "final.json").unlink()
+    train_ppo.main(train_ppo.Args.for_task(**kw, resume=True))
+    state = json.loads(state_path.read_text())
+    assert state["finished"] and [e["env_steps"] for e in state["evals"]] == [240]
+    assert json.loads((out / "final.json").read_text())["env_steps"] == 240
+
+
 def test_a_run_folder_is_trained_by_one_process_at_a_time(tmp_path):
     import os
 
