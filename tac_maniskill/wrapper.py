@@ -55,6 +55,15 @@ generalise across object sizes and poses. For dict observations the two arrays a
 ``tac_keypoints`` (B, K, 3) and ``tac_object_axes`` (B, 3, 3, one axis a row, as in the flat
 observation) under ``obs["extra"]`` (or at the top level when there is no "extra").
 
+**Hidden keypoints at reset.** A provider that reads one camera image can find a keypoint's part
+hidden in it: at the robot's reset pose the hand is a few centimetres above the button and,
+from the fixed camera, hides part of its cap (up to 43 % of the cap's pixels over 400 training
+resets), very rarely all of it. Such a reset (the provider raises
+:class:`~tac_maniskill.keypoints.provider.KeypointNotFoundError`) is drawn again, unseeded so
+the env's own RNG continues deterministically, up to ``keypoint_redraws`` times (then the error
+is raised); ``info["tac_reset_redraws"]`` says how many a reset took and ``reset_redraws``
+counts them over the wrapper's life.
+
 **Info.** ``info["tac_controllers"]``: per env the tuple of active controller names by level
 ("none" for an empty level); ``info["tac_action"]``: the (num_envs, L) indices.
 
@@ -67,6 +76,7 @@ observation. For SB3 and other single-env numpy libraries wrap the result in :cl
 
 from __future__ import annotations
 
+import warnings
 from typing import Any, Optional
 
 import gymnasium as gym
@@ -80,16 +90,20 @@ from tac_maniskill.controllers.choice import ControllerChoice
 from tac_maniskill.controllers.plan import ControllerPlan, Targets
 from tac_maniskill.controllers.sets import TASKS, ControllersArg, resolve_controllers
 from tac_maniskill.hold import hold
-from tac_maniskill.keypoints.provider import REFRESH_MODES, resolve_provider
+from tac_maniskill.keypoints.provider import REFRESH_MODES, KeypointNotFoundError, resolve_provider
 from tac_maniskill.targets import TargetSource, check_keypoints
 
-__all__ = ["TACWrapper", "SB3Env", "DEFAULT_ACTION_CONFIG"]
+__all__ = ["TACWrapper", "SB3Env", "DEFAULT_ACTION_CONFIG", "KEYPOINT_REDRAWS"]
 
 DEFAULT_ACTION_CONFIG = EEActionConfig(max_translation=0.03)
 """The wrapper's ``pd_ee_delta_pose`` conversion: translation capped at 3 cm per control step
 (instead of 5 cm). Near the reach limit, 4–5 cm commands combined with a rotation made the CPU
 IK fail and freeze the arm for the rest of the episode (scripted door, complex handles: 8/15
 solved at 5 cm, 10/15 at 3 cm; button and simple door unchanged at 15/15)."""
+
+KEYPOINT_REDRAWS = 3
+"""Default ``TACWrapper(keypoint_redraws=)``: a reset whose image hides every pixel of a
+keypoint's part is drawn again at most this often (*Hidden keypoints at reset*)."""
 
 
 class TACWrapper(gym.Wrapper):
@@ -109,6 +123,8 @@ class TACWrapper(gym.Wrapper):
             None: whenever the provider is refreshed less often than the task's schedule.
         action_config: gains and caps of the ``pd_ee_delta_pose`` conversion
             (:data:`DEFAULT_ACTION_CONFIG`).
+        keypoint_redraws: how many times a reset whose image hides a keypoint's part is drawn
+            again before the provider's error is raised (*Hidden keypoints at reset* above; >= 0).
     """
 
     def __init__(
@@ -121,6 +137,7 @@ class TACWrapper(gym.Wrapper):
         keypoint_refresh: Optional[str] = None,
         action_config: EEActionConfig = DEFAULT_ACTION_CONFIG,
         track_object: Optional[bool] = None,
+        keypoint_redraws: int = KEYPOINT_REDRAWS,
     ):
         super().__init__(env)
         base = env.unwrapped
@@ -131,6 +148,10 @@ class TACWrapper(gym.Wrapper):
         mode = getattr(base, "control_mode", None)
         if mode != "pd_ee_delta_pose":
             raise ValueError(f"TACWrapper drives control_mode 'pd_ee_delta_pose'; the env uses {mode!r}")
+        if isinstance(keypoint_redraws, bool) or not isinstance(keypoint_redraws, (int, np.integer)) or keypoint_redraws < 0:
+            raise ValueError(f"keypoint_redraws must be an int >= 0, got {keypoint_redraws!r}")
+        self.keypoint_redraws = int(keypoint_redraws)
+        self.reset_redraws = 0
         for name, value in (("priority_levels", priority_levels), ("hold_steps", hold_steps)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name}={value!r}: expected an int >= 1")
@@ -232,16 +253,25 @@ class TACWrapper(gym.Wrapper):
         return torch.full((self.num_envs, 1), float(self.controllers.default_gripper), device=self.device)
 
     def reset(self, *, seed=None, options=None):
-        obs, info = self.env.reset(seed=seed, options=options)
         env_idx = None if not options else options.get("env_idx")
         rows = None if env_idx is None else torch.as_tensor(env_idx, device=self.device)
+        for redraw in range(self.keypoint_redraws + 1):
+            obs, info = self.env.reset(seed=seed if redraw == 0 else None, options=options)
+            try:
+                self.target_source.reset(obs, rows)
+                break
+            except KeypointNotFoundError as err:
+                if redraw == self.keypoint_redraws:
+                    raise
+                self.reset_redraws += 1
+                warnings.warn(f"reset drawn again ({redraw + 1} of at most {self.keypoint_redraws}): {err}", stacklevel=2)
         if rows is None:
             self._gripper = self._default_gripper()
         else:
             gripper = self._gripper.clone()
             gripper[rows] = float(self.controllers.default_gripper)
             self._gripper = gripper
-        self.target_source.reset(obs, rows)
+        info["tac_reset_redraws"] = redraw
         return self._augment(obs), info
 
     def _control_step(self, plan: ControllerPlan):

@@ -20,7 +20,7 @@ import train_ppo
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ("train_ppo", "report", "run_experiments", "evaluate_random", "bench_training", "ppo_gradient_check", "pretrain_bc", "ship",
-           "bc_feature_probe", "run_archive")
+           "bc_feature_probe", "run_archive", "keypoint_occlusion")
 
 
 @pytest.mark.parametrize("name", SCRIPTS)

@@ -452,3 +452,37 @@ def test_reset_only_keypoints_follow_the_object_when_tracking():
     still.step(still.controllers.indices(["force(x_obj)@kp7", "none"]))
     torch.testing.assert_close(still.targets.keypoints, before)
     still.close()
+
+
+def test_a_reset_whose_image_hides_the_keypoints_is_drawn_again():
+    from tac_maniskill.keypoints.provider import KeypointNotFoundError
+
+    hidden = set()  # call numbers (0: the wrapper's construction) at which the "camera" sees no cap
+    calls = []
+
+    def camera(env, obs):
+        calls.append(1)
+        if len(calls) - 1 in hidden:
+            raise KeypointNotFoundError("env 0: no object pixels with valid depth in the image")
+        return env.semantic_keypoints()
+
+    env = TACWrapper(gym.make("TAC-ButtonPress-v1", obs_mode="state", split="train"), "keypoints+axes", keypoints=camera)
+    _, info = env.reset(seed=3)
+    assert info["tac_reset_redraws"] == 0 and env.reset_redraws == 0
+    seeded_box = env.unwrapped.button_box.pose.p.clone()
+    hidden.update({len(calls), len(calls) + 1})  # the next two images hide the cap
+    _, info = env.reset(seed=3)
+    assert info["tac_reset_redraws"] == 2 and env.reset_redraws == 2
+    box = env.unwrapped.button_box.pose.p
+    assert not torch.allclose(box, seeded_box), "a redraw must be a new episode, not the hidden one again"
+    torch.testing.assert_close(env.targets.keypoints, env.unwrapped.semantic_keypoints() + 0.615 * torch.tensor([1.0, 0, 0]))
+    env.step(0)  # the episode is usable
+    env.close()
+
+    strict = TACWrapper(_make(), "keypoints+axes", keypoints=camera, keypoint_redraws=1)
+    hidden.update({len(calls), len(calls) + 1})
+    with pytest.raises(KeypointNotFoundError, match="no object pixels"):
+        strict.reset(seed=0)
+    strict.close()
+    with pytest.raises(ValueError, match=r"keypoint_redraws must be an int >= 0, got -1"):
+        TACWrapper(_make(), "keypoints+axes", keypoint_redraws=-1)

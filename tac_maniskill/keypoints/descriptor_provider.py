@@ -37,15 +37,12 @@ import torch
 from tac_maniskill.keypoints.capture import FAMILIES, family_of_env, object_link_ids, object_mask, render_camera
 from tac_maniskill.keypoints.descriptor_net import DescriptorNet, load_checkpoint
 from tac_maniskill.keypoints.geometry import DEFAULT_MAX_DEPTH, depth_to_metres, lift_pixels
+from tac_maniskill.keypoints.provider import KeypointNotFoundError
 from tac_maniskill.keypoints.reference import Reference, ReferenceError, load_reference, load_reference_views
 
 MASK_MODES = ("object", "keypoint_link", "none")
 
 __all__ = ["MASK_MODES", "KeypointNotFoundError", "KeypointResult", "DescriptorKeypoints", "default_checkpoint"]
-
-
-class KeypointNotFoundError(RuntimeError):
-    """No trustworthy keypoint in an image (no object pixels, no valid depth at the match)."""
 
 
 @dataclass

@@ -25,6 +25,7 @@ import torch
 
 __all__ = [
     "REFRESH_MODES",
+    "KeypointNotFoundError",
     "PROVIDER_NAMES",
     "KeypointProvider",
     "GroundTruthKeypoints",
@@ -39,6 +40,12 @@ PROVIDER_NAMES = ("ground_truth", "descriptor", "ground_truth:<name>[,<name>...]
 """Keypoint providers by name (``TACWrapper(keypoints=...)``)."""
 """Keypoint refresh schedules, coarsest first: once per episode (at reset), after every policy
 step, after every control step."""
+
+
+class KeypointNotFoundError(RuntimeError):
+    """A provider found no trustworthy keypoint in an image (e.g. no pixels of the keypoint's
+    part with valid depth: the part is hidden or out of view). ``TACWrapper`` redraws a reset
+    that raises it (``keypoint_redraws``)."""
 
 
 @runtime_checkable
