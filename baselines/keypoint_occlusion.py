@@ -14,7 +14,6 @@ again, ``keypoint_redraws``).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
@@ -26,6 +25,7 @@ from tqdm import tqdm
 from tac_maniskill.cli import EnvId
 from tac_maniskill.keypoints.capture import render_camera, set_robot_visible
 from tac_maniskill.rl.envs import HOLD_STEPS, check_env_id, env_factory
+from tac_maniskill.rl.runs import write_json
 from tac_maniskill.tasks import ENV_IDS
 
 QUANTILES = (0.001, 0.01, 0.05, 0.5)
@@ -58,6 +58,8 @@ def main(args: Args) -> dict:
         raise ValueError(f"--split must be train or test, got {args.split!r}")
     if args.resets < 1:
         raise ValueError(f"--resets must be >= 1, got {args.resets}")
+    if args.out is not None:  # before the resets: a bad path fails now, not after them
+        args.out.parent.mkdir(parents=True, exist_ok=True)
     env = env_factory(env_id=args.env_id, method="tac_keypoints_axes", split=args.split, keypoints="ground_truth",
                       hold_steps=HOLD_STEPS, priority_levels=None)()
     u = env.unwrapped
@@ -88,8 +90,7 @@ def main(args: Args) -> dict:
               + f"; hidden entirely on {summary[link]['resets_hiding_the_part']} of {args.resets} resets")
     result = {"env_id": args.env_id, "split": args.split, "resets": args.resets, "camera": args.camera, "parts": summary, "per_reset": rows}
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(result, indent=1))
+        write_json(args.out, result)
     return result
 
 
