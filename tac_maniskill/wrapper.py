@@ -102,8 +102,9 @@ IK fail and freeze the arm for the rest of the episode (scripted door, complex h
 solved at 5 cm, 10/15 at 3 cm; button and simple door unchanged at 15/15)."""
 
 KEYPOINT_REDRAWS = 3
-"""Default ``TACWrapper(keypoint_redraws=)``: a reset whose image hides every pixel of a
-keypoint's part is drawn again at most this often (*Hidden keypoints at reset*)."""
+"""Default ``TACWrapper(keypoint_redraws=)``: a reset whose image gives the provider no
+trustworthy keypoint (``KeypointNotFoundError``: e.g. the part hidden) is drawn again at most this
+often (*Hidden keypoints at reset*)."""
 
 
 class TACWrapper(gym.Wrapper):
