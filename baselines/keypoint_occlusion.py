@@ -23,7 +23,7 @@ import tyro
 from tqdm import tqdm
 
 from tac_maniskill.cli import EnvId
-from tac_maniskill.keypoints.capture import render_camera, set_robot_visible
+from tac_maniskill.keypoints.capture import object_link_ids, object_mask, render_camera, set_robot_visible
 from tac_maniskill.rl.envs import HOLD_STEPS, check_env_id, env_factory
 from tac_maniskill.rl.runs import write_json
 from tac_maniskill.tasks import ENV_IDS
@@ -47,9 +47,10 @@ class Args:
     """write the per-reset fractions and the summary to this JSON"""
 
 
-def part_pixels(env, camera: str, link: str) -> int:
-    """Pixels of the object link ``link`` in ``camera``'s image now."""
-    return int(render_camera(env, camera, links=(link,))["mask"].sum())
+def part_pixels(env, camera: str, links: list[str]) -> dict[str, int]:
+    """Pixels of each object link in ``links`` in one render of ``camera``'s image now."""
+    seg = render_camera(env, camera)["segmentation"]
+    return {link: int(object_mask(seg, object_link_ids(env, [link])).sum()) for link in links}
 
 
 def main(args: Args) -> dict:
@@ -67,10 +68,10 @@ def main(args: Args) -> dict:
     rows = []
     for seed in tqdm(range(args.resets), desc=f"{args.env_id} resets"):
         env.reset(seed=seed)
-        shown = {link: part_pixels(u, args.camera, link) for link in links}
+        shown = part_pixels(u, args.camera, links)
         set_robot_visible(u, False)
         try:
-            alone = {link: part_pixels(u, args.camera, link) for link in links}
+            alone = part_pixels(u, args.camera, links)
         finally:
             set_robot_visible(u, True)
         rows.append({"seed": seed, "shown": shown, "alone": alone})
